@@ -1,0 +1,25 @@
+# The seven step-response features of one step window (Dalla Vedova et al. 2017, section V).
+# One message per window, invalid windows included with their reason.
+
+std_msgs/Header header                # header.stamp: time the window closed
+uint32 window_index                   # counts windows since the feature node started
+builtin_interfaces/Time window_start  # the step instant
+builtin_interfaces/Time window_end
+float64 step_from_m                   # commanded jack position before the step [m]
+float64 step_amplitude_m              # commanded change, signed [m]
+int8 direction                        # +1 extending, -1 retracting
+
+bool valid
+string invalid_reason                 # empty when valid
+
+# Raw features, SI units. Jack features are measured from the step instant.
+float64 delay_time_s                  # first time the jack reaches 50 % of the step
+float64 rise_time_s                   # 10 % to 90 % of the step
+float64 settling_time_s               # last exit from the +-5 % band
+float64 overshoot_ratio               # peak overshoot as a fraction of the step (0 if none)
+float64 peak_time_s                   # time of the jack peak
+float64 spool_saturation_m            # spool plateau while the current is saturated
+float64 spool_speed_max_m_s           # maximum spool speed
+
+# The same seven, in the order above, divided by their values for the healthy actuator.
+float64[7] normalised

@@ -1,0 +1,184 @@
+"""Fixed-step integration of the EHA model (eha_model.md §2, §6.2), batched over fault cases.
+
+One compiled kernel serves both uses: thousands of step tests at once for training sets, and one
+actuator advanced block by block in real time by the simulator node. Numba is used because the
+scheme is a long sequential loop of cheap scalar updates with branches (stops, stick/slip, valve
+saturation): per-step numpy overhead would dominate, and a compiled loop parallelises over cases.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .parameters import EhaParameters, faulted_gains
+
+# Columns of the state array.
+FLAPPER, FLAPPER_SPEED, SPOOL, JACK, JACK_SPEED, STUCK = range(6)
+N_STATES = 6
+
+
+def initial_state(n_cases: int, jack_m: float = 0.0) -> np.ndarray:
+    """Actuator at rest at jack_m, valve centred, jack held by static friction."""
+    state = np.zeros((n_cases, N_STATES))
+    state[:, JACK] = jack_m
+    state[:, STUCK] = 1.0
+    return state
+
+
+def _constants(p: EhaParameters) -> np.ndarray:
+    return np.array([
+        p.amplifier_gain_a_per_m, p.max_current_a, p.flapper_inertia, p.effective_flapper_stiffness,
+        p.feedback_wire_gain_nm_per_m, p.flapper_damping_nms_per_m, p.flapper_max_m,
+        p.spool_area_m2, p.spool_damping_ns_per_m, p.spool_flow_force_n_per_m, p.spool_max_m,
+        p.valve_pressure_gain_pa_per_m, p.valve_flow_gain_m2_per_s, p.leakage_m3_per_s_pa,
+        p.pressure_drop_pa, p.jack_area_m2, p.jack_mass_kg, p.jack_viscous_ns_per_m,
+        p.static_friction_n, p.dynamic_friction_n, p.jack_max_m, p.load_force_n,
+        p.load_stiffness_n_per_m, p.time_step_s,
+    ])
+
+
+@numba.njit(cache=True, fastmath=False)
+def _sign(x):
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@numba.njit(cache=True, parallel=True)
+def _integrate(state, gm, gq1, gp1, pfm, c, command, jack_noise, current_noise, steps_per_sample,
+               out_jack, out_spool, out_spool_speed):
+    """Advance every case over command.shape[1] sensor samples of steps_per_sample steps each.
+
+    Sample k records the state at the start of its interval; the command and the sensor noise of
+    sample k are held over that interval (the jack sensor noise also enters the controller).
+    """
+    (gsa, cor_max, j_f, k_fe, k_fb, c_f, x_fm, a_s, c_s, k_ff, x_sm, gp2, gq2, c_l, dp, a_j, mass,
+     c_j, f_sj, f_dj, x_jm, f_r0, k_r, dt) = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8],
+                                             c[9], c[10], c[11], c[12], c[13], c[14], c[15], c[16],
+                                             c[17], c[18], c[19], c[20], c[21], c[22], c[23])
+    den = 1.0 + gp2 * c_l / gq2
+    b0 = (gp2 / gq2) * a_j / den
+    cm = dt / mass
+    dt_over_jf = dt / j_f
+    inv_lin = 1.0 / (1.0 + cm * (a_j * b0 + c_j))
+    inv_sat = 1.0 / (1.0 + cm * c_j)
+    tiny = 1e-200   # flush decaying states before they turn subnormal: subnormal arithmetic is ~100x slower
+    n_cases, n_samples = command.shape
+    noisy_jack = jack_noise.shape[1] == n_samples
+    noisy_current = current_noise.shape[1] == n_samples
+    for i in numba.prange(n_cases):
+        x_f, v_f, x_s, x_j, v_j = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4]
+        stuck = state[i, 5] > 0.5
+        v_s = 0.0
+        spool_gain = gq1[i] / (a_s + gq1[i] * c_s / (gp1[i] * a_s))
+        spool_stiff = k_ff / (gp1[i] * a_s)
+        for k in range(n_samples):
+            out_jack[i, k] = x_j
+            out_spool[i, k] = x_s
+            out_spool_speed[i, k] = v_s
+            x_com = command[i, k]
+            n_j = jack_noise[i, k] if noisy_jack else 0.0
+            n_i = current_noise[i, k] if noisy_current else 0.0
+            for _ in range(steps_per_sample):
+                # 1. servo-amplifier and torque motor
+                cor = gsa * (x_com - (x_j + n_j)) + n_i
+                cor = min(max(cor, -cor_max), cor_max)
+                t_m = gm[i] * cor
+                # 2. armature/flapper, semi-implicit Euler, inelastic nozzle stops
+                v_f += dt_over_jf * (t_m - k_fe * x_f - k_fb * x_s - c_f * v_f)
+                if abs(v_f) < tiny:
+                    v_f = 0.0
+                x_f += dt * v_f
+                if abs(x_f) < tiny:
+                    x_f = 0.0
+                if x_f > x_fm:
+                    x_f = x_fm
+                    v_f = min(v_f, 0.0)
+                elif x_f < -x_fm:
+                    x_f = -x_fm
+                    v_f = max(v_f, 0.0)
+                # 3. pilot stage and massless spool (2.8), pilot pressure limit (2.9), spool stops
+                v_s = spool_gain * (x_f - spool_stiff * x_s)
+                if abs(v_s) < tiny:
+                    v_s = 0.0
+                p_f = (k_ff * x_s + c_s * v_s) / a_s
+                if abs(p_f) > pfm[i]:
+                    v_s = (_sign(p_f) * pfm[i] * a_s - k_ff * x_s) / c_s
+                x_s += dt * v_s
+                if x_s > x_sm:
+                    x_s = x_sm
+                    v_s = min(v_s, 0.0)
+                elif x_s < -x_sm:
+                    x_s = -x_sm
+                    v_s = max(v_s, 0.0)
+                # 4. valve block (2.11-2.12) and jack with four-case dry friction (§2.6)
+                a0 = gp2 * x_s / den
+                f_r = f_r0 + k_r * x_j
+                move = True
+                if stuck:
+                    f0 = a_j * min(max(a0, -dp), dp) - f_r
+                    if abs(f0) <= f_sj:
+                        move = False          # case 1: friction balances every other force
+                    else:
+                        d = _sign(f0)         # case 2: breakaway
+                else:
+                    d = _sign(v_j)            # case 3: keeps moving
+                if move:
+                    f_f = d * f_dj
+                    # implicit Euler on the monotone piecewise-linear force: exact on each branch
+                    v = (v_j + cm * (a_j * a0 - f_r - f_f)) * inv_lin
+                    v_hi = (v_j + cm * (a_j * dp - f_r - f_f)) * inv_sat
+                    v_lo = (v_j + cm * (-a_j * dp - f_r - f_f)) * inv_sat
+                    if v_hi <= (a0 - dp) / b0:
+                        v = v_hi
+                    elif v_lo >= (a0 + dp) / b0:
+                        v = v_lo
+                    if _sign(v) != d:
+                        v = 0.0               # case 4: motion must stop; re-check statics next step
+                    v_j = v
+                else:
+                    v_j = 0.0
+                x_j += dt * v_j
+                if x_j > x_jm:
+                    x_j = x_jm
+                    v_j = min(v_j, 0.0)
+                elif x_j < -x_jm:
+                    x_j = -x_jm
+                    v_j = max(v_j, 0.0)
+                stuck = v_j == 0.0
+        state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4] = x_f, v_f, x_s, x_j, v_j
+        state[i, 5] = 1.0 if stuck else 0.0
+
+
+def steps_per_sample(params: EhaParameters, sensor_rate_hz: float) -> int:
+    """Integration steps per sensor sample; the sensor period must be a whole number of steps."""
+    from .parameters import ParameterError
+
+    if not np.isfinite(sensor_rate_hz) or sensor_rate_hz <= 0:
+        raise ParameterError(f"sensor_rate_hz must be positive, got {sensor_rate_hz!r}")
+    ratio = 1.0 / (sensor_rate_hz * params.time_step_s)
+    steps = int(round(ratio))
+    if steps < 1 or abs(ratio - steps) > 1e-9 * ratio:
+        raise ParameterError(f"the sensor period 1/{sensor_rate_hz:g} s is not a whole number of "
+                             f"time steps of {params.time_step_s:g} s")
+    return steps
+
+
+def advance(state, params: EhaParameters, gains, command_m, sensor_rate_hz, jack_noise_m=None,
+            current_noise_a=None):
+    """Integrate `state` (n_cases, 6) in place over the command samples (n_cases, n_samples).
+
+    gains is (GM, GQ1, GP1, P_FM) per case from faulted_gains. Returns the noise-free jack and
+    spool positions and the spool speed at the start of every sample interval.
+    """
+    command_m = np.ascontiguousarray(command_m, dtype=float)
+    n_cases, n_samples = command_m.shape
+    empty = np.zeros((n_cases, 0))
+    jack_noise = empty if jack_noise_m is None else np.ascontiguousarray(jack_noise_m, dtype=float)
+    current_noise = empty if current_noise_a is None else np.ascontiguousarray(current_noise_a, dtype=float)
+    gm, gq1, gp1, pfm = (np.ascontiguousarray(np.broadcast_to(g, (n_cases,)), dtype=float) for g in gains)
+    jack = np.empty((n_cases, n_samples))
+    spool = np.empty((n_cases, n_samples))
+    spool_speed = np.empty((n_cases, n_samples))
+    _integrate(state, gm, gq1, gp1, pfm, _constants(params), command_m, jack_noise, current_noise,
+               steps_per_sample(params, sensor_rate_hz), jack, spool, spool_speed)
+    return jack, spool, spool_speed

@@ -1,0 +1,153 @@
+"""Physical parameter set and fault state of the EHA model (eha_model.md §3-§4), with validation."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+
+CLOGGING_LAWS = ("physical", "linear")
+
+
+class ParameterError(ValueError):
+    """A model parameter or fault value outside its physical range."""
+
+
+@dataclass(frozen=True)
+class EhaParameters:
+    """Nominal EHA data, SI units (eha_model.md §4). Frozen so a simulation cannot change under a user."""
+
+    supply_pressure_pa: float = 21.0e6          # P_S
+    return_pressure_pa: float = 0.5e6           # P_R
+    amplifier_gain_a_per_m: float = 30.0        # GSA, proportional servo-amplifier
+    max_current_a: float = 8.0e-3               # Cor_max, servo-amplifier saturation
+    torque_motor_gain_nm_per_a: float = 6.25    # GM0
+    flapper_inertia: float = 1.0e-5             # J_F [N·m/(m/s²)]
+    flapper_stiffness_nm_per_m: float = 300.0   # K_F, net of the magnetic negative spring
+    flapper_damping_nms_per_m: float = 0.052    # C_F
+    feedback_wire_gain_nm_per_m: float = 50.0   # K_FB
+    feedback_arm_ratio: float = 2.5             # k_r = (r+b)/r
+    flapper_max_m: float = 30.5e-6              # X_FM, nozzle-flapper gap
+    pilot_flow_gain_m2_per_s: float = 0.087     # GQ1_0 [m³/s per m]
+    spool_area_m2: float = 1.35e-5              # A_S
+    spool_damping_ns_per_m: float = 0.25        # C_S
+    spool_flow_force_n_per_m: float = 0.0       # K_ff
+    spool_max_m: float = 1.25e-3                # X_SM
+    valve_flow_gain_m2_per_s: float = 0.20      # GQ2 [m³/s per m]
+    valve_pressure_gain_pa_per_m: float = 7.0e11  # GP2
+    leakage_m3_per_s_pa: float = 1.0e-13        # C_L, piston seals
+    jack_area_m2: float = 1.0e-3                # A_J
+    jack_mass_kg: float = 100.0                 # M, equivalent moving mass
+    jack_viscous_ns_per_m: float = 2.0e3        # C_J
+    static_friction_n: float = 600.0            # F_SJ
+    dynamic_friction_n: float = 400.0           # F_DJ
+    jack_max_m: float = 0.06                    # X_JM, mechanical end of travel
+    load_force_n: float = 0.0                   # F_R0, positive opposes positive jack motion
+    load_stiffness_n_per_m: float = 0.0         # K_R, aerodynamic spring
+    time_step_s: float = 5.0e-6                 # dt of the fixed-step scheme (§6)
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ParameterError(f"{field.name} must be a finite number, got {value!r}")
+        may_be_zero = {"spool_flow_force_n_per_m", "leakage_m3_per_s_pa", "jack_viscous_ns_per_m",
+                       "static_friction_n", "dynamic_friction_n", "load_stiffness_n_per_m",
+                       "return_pressure_pa", "flapper_damping_nms_per_m"}
+        signed = {"load_force_n"}
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if field.name in signed:
+                continue
+            if value < 0 or (value == 0 and field.name not in may_be_zero):
+                raise ParameterError(f"{field.name} must be {'>= 0' if field.name in may_be_zero else '> 0'}, "
+                                     f"got {value!r}")
+        if self.return_pressure_pa >= self.supply_pressure_pa:
+            raise ParameterError("return_pressure_pa must be below supply_pressure_pa")
+        if self.dynamic_friction_n > self.static_friction_n:
+            raise ParameterError("dynamic_friction_n must not exceed static_friction_n (F_DJ <= F_SJ)")
+        if self.spool_damping_ns_per_m == 0 and self.spool_flow_force_n_per_m == 0:
+            raise ParameterError("spool_damping_ns_per_m must be > 0 when there is no flow-force stiffness")
+
+    # Derived quantities (eha_model.md §2.3-§2.5).
+    @property
+    def pressure_drop_pa(self) -> float:
+        """ΔP = P_S − P_R, the largest load pressure the valve can deliver."""
+        return self.supply_pressure_pa - self.return_pressure_pa
+
+    @property
+    def effective_flapper_stiffness(self) -> float:
+        """K_FE = K_F + k_r·K_FB."""
+        return self.flapper_stiffness_nm_per_m + self.feedback_arm_ratio * self.feedback_wire_gain_nm_per_m
+
+    @property
+    def pilot_pressure_gain_pa_per_m(self) -> float:
+        """GP1_0 = (P_S − P_R)/X_FM (Merritt: Kp = Ps/x_f0)."""
+        return self.pressure_drop_pa / self.flapper_max_m
+
+    @property
+    def spool_saturation_m(self) -> float:
+        """X_S,sat = GM0·Cor_max/K_FB, the spool plateau of a current-saturated step."""
+        return self.torque_motor_gain_nm_per_a * self.max_current_a / self.feedback_wire_gain_nm_per_m
+
+    @property
+    def spool_speed_max_m_s(self) -> float:
+        """V_S,max = GQ1_0·X_FM/A_S, the spool speed with the flapper on a nozzle."""
+        return self.pilot_flow_gain_m2_per_s * self.flapper_max_m / self.spool_area_m2
+
+    def fingerprint(self) -> str:
+        """Short hash of every value: a trained model is only valid for the parameters it was trained on."""
+        payload = json.dumps(dataclasses.asdict(self), sort_keys=True).encode()
+        return hashlib.sha256(payload).hexdigest()[:16]
+
+
+def _check_fraction(name: str, value: float, upper: float) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(value) or not 0.0 <= value < upper:
+        raise ParameterError(f"{name} must be a damage fraction in [0, {upper}), got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class FaultState:
+    """Damage fractions of the two progressive faults (0 = healthy)."""
+
+    clogging: float = 0.0     # K_clog, first-stage filter clogging
+    gain_loss: float = 0.0    # K_GM, torque-motor gain loss
+    clogging_law: str = "physical"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "clogging", _check_fraction("clogging", self.clogging, 1.0))
+        object.__setattr__(self, "gain_loss", _check_fraction("gain_loss", self.gain_loss, 1.0))
+        if self.clogging_law not in CLOGGING_LAWS:
+            raise ParameterError(f"clogging_law must be one of {CLOGGING_LAWS}, got {self.clogging_law!r}")
+
+
+def faulted_gains(params: EhaParameters, clogging, gain_loss, clogging_law: str = "physical"):
+    """Fault laws of eha_model.md §3, elementwise over arrays of fault fractions.
+
+    Returns (GM, GQ1, GP1, P_FM). The filter is a series resistance eating a fraction K_clog of the
+    pilot supply pressure, so pressure terms scale with (1-K) and orifice flow with sqrt(1-K).
+    """
+    import numpy as np
+
+    clogging = np.asarray(clogging, dtype=float)
+    gain_loss = np.asarray(gain_loss, dtype=float)
+    for name, value in (("clogging", clogging), ("gain_loss", gain_loss)):
+        bad = ~np.isfinite(value) | (value < 0) | (value >= 1)
+        if np.any(bad):
+            raise ParameterError(f"{name} must be a damage fraction in [0, 1), got {value[bad].ravel()[0]!r}")
+    if clogging_law not in CLOGGING_LAWS:
+        raise ParameterError(f"clogging_law must be one of {CLOGGING_LAWS}, got {clogging_law!r}")
+    remaining = 1.0 - clogging
+    flow_factor = np.sqrt(remaining) if clogging_law == "physical" else remaining
+    gm = params.torque_motor_gain_nm_per_a * (1.0 - gain_loss)
+    gq1 = params.pilot_flow_gain_m2_per_s * flow_factor
+    gp1 = params.pilot_pressure_gain_pa_per_m * remaining
+    pfm = params.pressure_drop_pa * remaining
+    return gm, gq1, gp1, pfm
