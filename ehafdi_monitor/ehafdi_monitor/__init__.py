@@ -1,0 +1,1 @@
+"""EHA fault detection and identification: features, NN cascade, training and ROS nodes."""

@@ -1,0 +1,1 @@
+"""EHA physics: parameters, faults, fixed-step model and step tests (no rclpy)."""

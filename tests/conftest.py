@@ -1,0 +1,41 @@
+"""Shared fixtures. rclpy is imported inside the ROS fixtures only, so pure unit tests run without it."""
+import itertools
+import os
+
+import pytest
+
+# Keep DDS discovery on this machine: tests talk over loopback only.
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+_domain_counter = itertools.count()
+
+
+def pytest_configure(config):
+    # lark (used by the rosidl runtime) imports the deprecated sre_* modules
+    config.addinivalue_line('filterwarnings', "ignore:module 'sre_:DeprecationWarning")
+
+
+@pytest.fixture
+def ros_domain_id(monkeypatch):
+    """A ROS domain id (1..100, never 0) unique to this test within this pytest process.
+
+    Also exported as ROS_DOMAIN_ID for processes the test starts. The pid spreads concurrent
+    pytest processes over the range; the counter separates tests within one.
+    """
+    domain_id = 1 + (os.getpid() * 7 + next(_domain_counter)) % 100
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    return domain_id
+
+
+@pytest.fixture
+def ros_context(ros_domain_id):
+    """A private rclpy Context on the test's own domain id, shut down after the test."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()

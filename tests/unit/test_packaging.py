@@ -1,0 +1,291 @@
+"""Packaging checks that need no Docker engine and no build: every package, executable, console
+script and launch file named in setup.py, the launch files, docker/ and scripts/ exists in the
+source tree. Import-free (ast and text only), so it runs without rclpy or a colcon build."""
+import ast
+import json
+import os
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+PYTHON_PACKAGES = ('ehafdi_sim', 'ehafdi_monitor')
+ALL_PACKAGES = ('ehafdi_msgs',) + PYTHON_PACKAGES
+
+# console scripts of the team contract (CONTRACT.md, architecture.md section 4)
+CONTRACT_SCRIPTS = {
+    'ehafdi_sim': {
+        'simulator_node': 'ehafdi_sim.simulator_node:main',
+        'ehafdi-simulate': 'ehafdi_sim.cli:main',
+    },
+    'ehafdi_monitor': {
+        'feature_node': 'ehafdi_monitor.feature_node:main',
+        'monitor_node': 'ehafdi_monitor.monitor_node:main',
+        'ehafdi-stack': 'ehafdi_monitor.stack:main',
+        'ehafdi-train': 'ehafdi_monitor.training:main',
+        'ehafdi-eval': 'ehafdi_monitor.evaluation:main',
+        'ehafdi-bench': 'ehafdi_monitor.bench:main',
+        'ehafdi-report': 'ehafdi_monitor.report:main',
+    },
+}
+
+
+def package_xml_name(pkg_dir):
+    return ET.parse(pkg_dir / 'package.xml').getroot().findtext('name')
+
+
+def ros_packages():
+    """package.xml name -> folder, for every package folder at the repository root."""
+    return {package_xml_name(p.parent): p.parent for p in sorted(REPO.glob('*/package.xml'))}
+
+
+def _setup_call(pkg):
+    tree = ast.parse((REPO / pkg / 'setup.py').read_text())
+    constants = {t.id: node.value.value for node in tree.body if isinstance(node, ast.Assign)
+                 for t in node.targets
+                 if isinstance(t, ast.Name) and isinstance(node.value, ast.Constant)}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == 'setup':
+            return {kw.arg: kw.value for kw in node.keywords}, constants
+    raise AssertionError(f'{pkg}/setup.py has no setup(...) call')
+
+
+def console_scripts(pkg):
+    """name -> 'module:function' from the console_scripts of pkg/setup.py."""
+    keywords, _ = _setup_call(pkg)
+    entry_points = ast.literal_eval(keywords['entry_points'])
+    scripts = {}
+    for line in entry_points.get('console_scripts', []):
+        name, target = (part.strip() for part in line.split('=', 1))
+        scripts[name] = target
+    return scripts
+
+
+def all_console_scripts():
+    return {name: (pkg, target) for pkg in PYTHON_PACKAGES
+            for name, target in console_scripts(pkg).items()}
+
+
+def module_file(pkg, module):
+    base = REPO / pkg / Path(*module.split('.'))
+    for candidate in (base.with_suffix('.py'), base / '__init__.py'):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def text_files(*patterns):
+    for pattern in patterns:
+        for path in sorted(REPO.glob(pattern)):
+            if path.is_file():
+                yield path, path.read_text()
+
+
+def docker_and_script_texts():
+    return list(text_files('docker/*', 'scripts/*.sh', 'Makefile', '.ci/run'))
+
+
+def launch_files():
+    return sorted(REPO.glob('*/launch/*.launch.py'))
+
+
+# --- package metadata -----------------------------------------------------------------------
+
+def test_package_folders_and_names_agree():
+    assert set(ros_packages()) == set(ALL_PACKAGES)
+    for name, folder in ros_packages().items():
+        assert folder.name == name
+
+
+@pytest.mark.parametrize('pkg', ALL_PACKAGES)
+def test_maintainer_email_is_valid(pkg):
+    # catkin_pkg rejects a package whose maintainer e-mail is not an address
+    root = ET.parse(REPO / pkg / 'package.xml').getroot()
+    for maintainer in root.findall('maintainer'):
+        assert re.fullmatch(r'[^@\s]+@[^@\s]+\.[a-z]{2,}', maintainer.get('email', ''))
+
+
+@pytest.mark.parametrize('pkg', PYTHON_PACKAGES)
+def test_python_package_layout(pkg):
+    keywords, constants = _setup_call(pkg)
+    name = keywords['name']
+    assert (constants[name.id] if isinstance(name, ast.Name) else name.value) == pkg
+    assert (REPO / pkg / 'resource' / pkg).is_file(), 'ament index marker missing'
+    assert (REPO / pkg / pkg / '__init__.py').is_file()
+    setup_cfg = (REPO / pkg / 'setup.cfg').read_text()
+    # ros2 run looks for executables in lib/<package>
+    assert f'script_dir=$base/lib/{pkg}' in setup_cfg
+    assert f'install_scripts=$base/lib/{pkg}' in setup_cfg
+    depends = {e.text for e in ET.parse(REPO / pkg / 'package.xml').getroot().iter()
+               if e.tag.endswith('depend')}
+    assert {'rclpy', 'std_msgs', 'diagnostic_msgs', 'rosgraph_msgs', 'ehafdi_msgs'} <= depends
+    assert ET.parse(REPO / pkg / 'package.xml').getroot().findtext('export/build_type') \
+        == 'ament_python'
+
+
+@pytest.mark.parametrize('pkg', PYTHON_PACKAGES)
+def test_colcon_hooks_exist(pkg):
+    hooks = json.loads((REPO / pkg / 'colcon.pkg').read_text())['hooks']
+    for hook in hooks:
+        assert hook.startswith(f'share/{pkg}/hook/')
+        assert (REPO / pkg / 'hook' / Path(hook).name).is_file(), hook
+
+
+def test_monitor_depends_on_sim():
+    root = ET.parse(REPO / 'ehafdi_monitor' / 'package.xml').getroot()
+    assert 'ehafdi_sim' in {e.text for e in root.iter() if e.tag.endswith('depend')}
+
+
+def test_every_message_file_is_generated():
+    cmake = (REPO / 'ehafdi_msgs' / 'CMakeLists.txt').read_text()
+    listed = set(re.findall(r'"(msg/\w+\.msg)"', cmake))
+    present = {f'msg/{p.name}' for p in (REPO / 'ehafdi_msgs' / 'msg').glob('*.msg')}
+    assert listed == present
+
+
+def test_workspace_links_point_at_the_packages():
+    for pkg in ALL_PACKAGES:
+        link = REPO / 'ros2_ws' / 'src' / pkg
+        assert link.is_symlink(), f'ros2_ws/src/{pkg} is not a symlink'
+        assert os.readlink(link) == f'../../{pkg}', 'links must be relative to survive a clone'
+        assert link.resolve() == (REPO / pkg).resolve()
+
+
+# --- console scripts ------------------------------------------------------------------------
+
+@pytest.mark.parametrize('pkg', PYTHON_PACKAGES)
+def test_console_scripts_are_the_contract(pkg):
+    assert console_scripts(pkg) == CONTRACT_SCRIPTS[pkg]
+
+
+@pytest.mark.parametrize('pkg,name', [(pkg, name) for pkg in PYTHON_PACKAGES
+                                      for name in sorted(CONTRACT_SCRIPTS[pkg])])
+def test_entry_point_module_exists(pkg, name):
+    target = console_scripts(pkg).get(name)
+    assert target, f'{name} is not a console script of {pkg}'
+    module, _, function = target.partition(':')
+    assert module.split('.')[0] == pkg and function
+    path = module_file(pkg, module)
+    assert path is not None, f'{name} = {target}: no file {pkg}/{module.replace(".", "/")}.py'
+
+
+# --- names used by docker/, scripts/, the Makefile and the launch files -----------------------
+
+def referenced_ros_commands():
+    """(file, verb, package, argument) for every `ros2 run|launch PKG ARG` in docker/ and scripts/."""
+    found = []
+    for path, text in docker_and_script_texts():
+        for verb, pkg, arg in re.findall(r'ros2\s+(run|launch)\s+([\w-]+)\s+([\w.-]+)', text):
+            found.append((path.relative_to(REPO).as_posix(), verb, pkg, arg))
+        # the exec form of CMD/ENTRYPOINT: ["ros2", "launch", "pkg", "file"]
+        for verb, pkg, arg in re.findall(
+                r'"ros2"\s*,\s*"(run|launch)"\s*,\s*"([\w-]+)"\s*,\s*"([\w.-]+)"', text):
+            found.append((path.relative_to(REPO).as_posix(), verb, pkg, arg))
+    return found
+
+
+def _str(node):
+    return node.value if isinstance(node, ast.Constant) and isinstance(node.value, str) else None
+
+
+def launch_nodes():
+    """(launch file, package, executable) started by each launch file.
+
+    Node(package='p', executable='e') with literal arguments, or, for a Node built in a loop,
+    the literal ('package', 'executable') pairs the file iterates over.
+    """
+    packages = set(ros_packages())
+    found = []
+    for path in launch_files():
+        where = path.relative_to(REPO).as_posix()
+        tree = ast.parse(path.read_text())
+        pairs = [(_str(n.elts[0]), _str(n.elts[1])) for n in ast.walk(tree)
+                 if isinstance(n, ast.Tuple) and len(n.elts) == 2 and _str(n.elts[0]) in packages
+                 and _str(n.elts[1])]
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == 'Node':
+                kw = {k.arg: k.value for k in node.keywords}
+                pkg, executable = _str(kw.get('package')), _str(kw.get('executable'))
+                if pkg and executable:
+                    found.append((where, pkg, executable))
+                else:
+                    assert pairs, f'{where}: cannot tell statically which executable a Node starts'
+                    found.extend((where, p, e) for p, e in pairs)
+    return sorted(set(found))
+
+
+def launch_file_references():
+    """(launch file, name) for every literal '*.launch.py' or '*.yaml' a launch file refers to."""
+    found = []
+    for path in launch_files():
+        for node in ast.walk(ast.parse(path.read_text())):
+            name = _str(node)
+            if name and re.fullmatch(r'[\w.-]+\.(launch\.py|yaml)', name):
+                found.append((path.relative_to(REPO).as_posix(), name))
+    return found
+
+
+def test_docker_names_the_launch_file():
+    commands = referenced_ros_commands()
+    assert ('docker/compose.yaml', 'launch', 'ehafdi_monitor', 'eha_fdi.launch.py') in commands
+    assert ('docker/Dockerfile', 'launch', 'ehafdi_monitor', 'eha_fdi.launch.py') in commands
+
+
+def test_ros_commands_in_docker_and_scripts_resolve():
+    packages = ros_packages()
+    for where, verb, pkg, arg in referenced_ros_commands():
+        assert pkg in packages, f'{where}: ros2 {verb} {pkg}: no package.xml named {pkg}'
+        if verb == 'run':
+            assert arg in console_scripts(pkg), f'{where}: {pkg} has no executable {arg}'
+        else:
+            assert (packages[pkg] / 'launch' / arg).is_file(), \
+                f'{where}: no launch file {pkg}/launch/{arg}'
+
+
+def test_launch_files_start_existing_executables():
+    assert launch_files(), 'no launch file: ehafdi_monitor/launch/eha_fdi.launch.py is expected'
+    for where, pkg, executable in launch_nodes():
+        assert pkg in PYTHON_PACKAGES, f'{where}: Node(package={pkg!r}) is not one of ours'
+        target = console_scripts(pkg).get(executable)
+        assert target, f'{where}: {pkg} has no executable {executable!r}'
+        assert module_file(pkg, target.split(':')[0]), f'{where}: {target} has no module file'
+
+
+def test_files_named_by_launch_files_exist():
+    # launch files find these in share/<pkg>/launch and share/<pkg>/config, installed from here
+    for where, name in launch_file_references():
+        folder = 'launch' if name.endswith('.launch.py') else 'config'
+        assert list(REPO.glob(f'*/{folder}/{name}')), f'{where} refers to {name}: no */{folder}/{name}'
+
+
+def test_tools_named_in_docker_and_scripts_are_console_scripts():
+    scripts = all_console_scripts()
+    for path, text in docker_and_script_texts():
+        for tool in re.findall(r'(?<![\w/.-])(ehafdi-[a-z]+)(?![\w.-])', text):
+            assert tool in scripts, f'{path.relative_to(REPO)} runs {tool}, which no setup.py provides'
+
+
+def test_docker_copies_existing_packages():
+    dockerfile = (REPO / 'docker' / 'Dockerfile').read_text()
+    copies = re.findall(r'^COPY\s+(\S+)\s+(\S+)', dockerfile, flags=re.M)
+    assert copies
+    for source, destination in copies:
+        assert (REPO / source).exists(), f'Dockerfile copies {source}, which does not exist'
+        if destination.startswith('/ws/src/'):
+            assert package_xml_name(REPO / source) == destination.rsplit('/', 1)[-1]
+    copied = {dest.rsplit('/', 1)[-1] for _, dest in copies if dest.startswith('/ws/src/')}
+    assert copied == set(ALL_PACKAGES)
+    assert 'scripts/build_workspace.sh' in dockerfile, 'the image must use the native build script'
+
+
+def test_compose_file_builds_the_image_and_launches_the_node_set():
+    import yaml  # PyYAML comes with colcon; imported here so the module stays import-light
+
+    compose = yaml.safe_load((REPO / 'docker' / 'compose.yaml').read_text())
+    service = compose['services']['eha-fdi']
+    context = (REPO / 'docker' / service['build']['context']).resolve()
+    assert context == REPO
+    assert (context / service['build']['dockerfile']).is_file()
+    assert service['command'].split()[:4] == ['ros2', 'launch', 'ehafdi_monitor', 'eha_fdi.launch.py']
