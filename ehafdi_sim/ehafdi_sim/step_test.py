@@ -44,8 +44,11 @@ def sensor_noise(seed, n_samples: int, jack_sigma_m: float, spool_sigma_m: float
 def simulate_step_tests(clogging, gain_loss, *, params: EhaParameters | None = None, step_m: float = STEP_M,
                         duration_s: float = WINDOW_S, sensor_rate_hz: float = SENSOR_RATE_HZ,
                         noise_jack_m=0.0, noise_spool_m=0.0, noise_current_a=0.0, seed=0,
-                        start_m: float = 0.0, clogging_law: str = "physical") -> StepResponses:
+                        start_m: float = 0.0, rest_s: float = 0.0,
+                        clogging_law: str = "physical") -> StepResponses:
     """Simulate one step test per case (arrays of fault fractions), from rest at start_m.
+
+    rest_s of samples at rest precede the step (negative t_s), as a streaming record has them.
 
     Noise sigmas and seeds may be scalars or one value per case; each case draws its noise from
     its own seed, so a case gives the same response whatever batch it is simulated in.
@@ -60,7 +63,10 @@ def simulate_step_tests(clogging, gain_loss, *, params: EhaParameters | None = N
         raise ParameterError("step_m and start_m must be finite")
     if not np.isfinite(duration_s) or duration_s <= 0:
         raise ParameterError(f"duration_s must be positive, got {duration_s!r}")
-    n_samples = int(round(duration_s * sensor_rate_hz)) + 1
+    if not np.isfinite(rest_s) or rest_s < 0:
+        raise ParameterError(f"rest_s must be >= 0, got {rest_s!r}")
+    n_rest = int(round(rest_s * sensor_rate_hz))
+    n_samples = n_rest + int(round(duration_s * sensor_rate_hz)) + 1
     sigma_j = _per_case("noise_jack_m", noise_jack_m, n_cases)
     sigma_s = _per_case("noise_spool_m", noise_spool_m, n_cases)
     sigma_i = _per_case("noise_current_a", noise_current_a, n_cases)
@@ -76,10 +82,11 @@ def simulate_step_tests(clogging, gain_loss, *, params: EhaParameters | None = N
             current_noise[i] = noise[2]
 
     command = np.full((n_cases, n_samples), start_m + step_m)
+    command[:, :n_rest] = start_m
     state = model.initial_state(n_cases, start_m)
     jack, spool, spool_speed = model.advance(state, params, gains, command, sensor_rate_hz,
                                              jack_noise if np.any(sigma_j > 0) else None, current_noise)
-    return StepResponses(t_s=np.arange(n_samples) / sensor_rate_hz, command_m=command,
+    return StepResponses(t_s=(np.arange(n_samples) - n_rest) / sensor_rate_hz, command_m=command,
                          jack_m=jack + jack_noise, spool_m=spool + spool_noise, jack_true_m=jack,
                          spool_true_m=spool, spool_speed_m_s=spool_speed)
 
