@@ -25,7 +25,7 @@ def default_model_path() -> Path:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
         try:
             return Path(get_package_share_directory("ehafdi_monitor")) / "models" / MODEL_NAME
-        except PackageNotFoundError:
+        except (PackageNotFoundError, OSError):   # not installed, or no ament prefix set
             pass
     except ImportError:
         pass
