@@ -1,0 +1,161 @@
+"""ROS 2 simulator node: runs one EHA in real (or accelerated) time and publishes its sensor streams."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64
+
+from ehafdi_msgs.msg import SampleBlock
+
+from .model import steps_per_sample
+from .parameters import EhaParameters, FaultState, ParameterError
+from .schedule import StepTestSchedule
+from .step_test import Actuator, STEP_M
+from .topics import POSITION_COMMAND, SENSOR_QOS, SENSOR_TOPICS
+
+
+def _range(low: float, high: float, description: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description,
+                               floating_point_range=[FloatingPointRange(from_value=low, to_value=high)])
+
+
+PARAMETERS = {  # name: (default, descriptor)
+    "clogging": (0.0, _range(0.0, 0.5, "first-stage filter clogging, damage fraction K_clog")),
+    "gain_loss": (0.0, _range(0.0, 0.5, "torque-motor gain loss, damage fraction K_GM")),
+    "noise_jack_sigma_m": (0.0, _range(0.0, 1e-3, "jack position sensor white noise sigma [m]")),
+    "noise_spool_sigma_m": (0.0, _range(0.0, 1e-4, "spool position sensor white noise sigma [m]")),
+    "sensor_rate_hz": (10_000.0, _range(1_000.0, 200_000.0, "sensor sample rate [Hz]")),
+    "block_period_s": (0.01, _range(0.001, 0.1, "length of one published sample block [s]")),
+    "step_test_period_s": (0.5, _range(0.0, 3600.0, "time between step commands, 0 disables [s]")),
+    "step_amplitude_m": (STEP_M, _range(-0.05, 0.05, "step test amplitude, signed [m]")),
+    "real_time_factor": (1.0, _range(0.1, 1000.0, "simulated seconds per wall-clock second")),
+    "publish_clock": (False, ParameterDescriptor(description="publish simulated time on /clock")),
+    "seed": (0, ParameterDescriptor(description="sensor noise seed, read at start-up", read_only=True)),
+}
+
+
+class SimulatorNode(Node):
+    """Thin wrapper: parameters and pacing here, physics in ehafdi_sim.step_test.Actuator."""
+
+    def __init__(self, **node_kwargs):
+        super().__init__("simulator_node", **node_kwargs)
+        for name, (default, descriptor) in PARAMETERS.items():
+            self.declare_parameter(name, default, descriptor)
+        value = lambda name: self.get_parameter(name).value  # noqa: E731
+        self.actuator = Actuator(EhaParameters(), FaultState(value("clogging"), value("gain_loss")),
+                                 sensor_rate_hz=value("sensor_rate_hz"),
+                                 noise_jack_m=value("noise_jack_sigma_m"),
+                                 noise_spool_m=value("noise_spool_sigma_m"), seed=value("seed"))
+        self.schedule = StepTestSchedule(period_s=value("step_test_period_s"),
+                                         amplitude_m=value("step_amplitude_m"))
+        self.block_period_s = value("block_period_s")
+        self.real_time_factor = value("real_time_factor")
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.publishers_ = {topic: self.create_publisher(SampleBlock, topic, SENSOR_QOS)
+                            for topic in SENSOR_TOPICS}
+        self.clock_publisher = (self.create_publisher(ClockMsg, "/clock", 10)
+                                if value("publish_clock") else None)
+        self.create_subscription(Float64, POSITION_COMMAND, self._on_position_command, 10)
+        self.rejected_commands = 0
+
+        self.sample_index = 0
+        self._pending_rate = None
+        self.rate_hz = self.actuator.sensor_rate_hz
+        self.sim_time_s = 0.0
+        # Stamps count from this epoch: zero when we own the clock, the node's time otherwise.
+        self.epoch_ns = 0 if self.clock_publisher else self.get_clock().now().nanoseconds
+        self.wall_start = time.monotonic()
+        self.timer = self.create_timer(min(self.block_period_s, 0.01), self._tick,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        """Cross-checks the descriptors cannot express; a change applies from the next block."""
+        updates = {p.name: p.value for p in parameters}
+        try:
+            if "sensor_rate_hz" in updates:
+                steps_per_sample(self.actuator.params, updates["sensor_rate_hz"])
+            faults = FaultState(updates.get("clogging", self.actuator.faults.clogging),
+                                updates.get("gain_loss", self.actuator.faults.gain_loss))
+        except ParameterError as error:
+            self.get_logger().warning(f"parameter change refused: {error}")
+            return SetParametersResult(successful=False, reason=str(error))
+        self.actuator.set_faults(faults)
+        if "noise_jack_sigma_m" in updates or "noise_spool_sigma_m" in updates:
+            self.actuator.set_noise(updates.get("noise_jack_sigma_m", self.actuator.noise_jack_m),
+                                    updates.get("noise_spool_sigma_m", self.actuator.noise_spool_m))
+        if "step_test_period_s" in updates:
+            self.schedule.period_s = updates["step_test_period_s"]
+            self.schedule.first_step_s = self.sim_time_s + self.block_period_s
+        if "step_amplitude_m" in updates:
+            self.schedule.amplitude_m = updates["step_amplitude_m"]
+        if "block_period_s" in updates:
+            self.block_period_s = updates["block_period_s"]
+        if "real_time_factor" in updates:
+            self.real_time_factor = updates["real_time_factor"]
+            self.wall_start = time.monotonic() - self.sim_time_s / self.real_time_factor
+        if "sensor_rate_hz" in updates:
+            self._pending_rate = updates["sensor_rate_hz"]
+        if updates.keys() & {"clogging", "gain_loss"}:
+            self.get_logger().info(f"faults now clogging={faults.clogging:.4f} gain_loss={faults.gain_loss:.4f}")
+        return SetParametersResult(successful=True)
+
+    def _on_position_command(self, msg: Float64) -> None:
+        limit = self.actuator.params.jack_max_m
+        if not math.isfinite(msg.data) or abs(msg.data) > limit:
+            self.rejected_commands += 1
+            self.get_logger().warning(f"position command {msg.data!r} m refused: outside +-{limit} m")
+            return
+        self.schedule.hold(msg.data)
+
+    def _tick(self) -> None:
+        """Publish every block that is due by the wall clock times the real-time factor."""
+        due_s = (time.monotonic() - self.wall_start) * self.real_time_factor
+        for _ in range(50):   # bound the work per tick so the executor stays responsive
+            if self.sim_time_s + self.block_period_s > due_s:
+                break
+            self._publish_block()
+        if self.clock_publisher is not None:
+            self.clock_publisher.publish(ClockMsg(clock=Time(nanoseconds=int(self.sim_time_s * 1e9)).to_msg()))
+
+    def _publish_block(self) -> None:
+        if self._pending_rate is not None:   # a new rate starts on a block boundary
+            self.actuator.set_sensor_rate(self._pending_rate)
+            self.rate_hz, self._pending_rate = self._pending_rate, None
+            self.sample_index = int(round(self.sim_time_s * self.rate_hz))
+        n = max(1, int(round(self.block_period_s * self.rate_hz)))
+        command = self.schedule.commands(self.sample_index, n, self.rate_hz)
+        jack, spool = self.actuator.advance(command)
+        stamp = Time(nanoseconds=self.epoch_ns + int(round(self.sample_index / self.rate_hz * 1e9))).to_msg()
+        for topic, values in zip(SENSOR_TOPICS, (command, jack, spool)):
+            msg = SampleBlock(first_sample_index=self.sample_index, sample_period_s=1.0 / self.rate_hz)
+            msg.header.stamp = stamp
+            msg.values_m = values.tolist()
+            self.publishers_[topic].publish(msg)
+        self.sample_index += n
+        self.sim_time_s = self.sample_index / self.rate_hz
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = SimulatorNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
