@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The demo: the three nodes on one executor with the live health state (placeholder, finished by the lead).
+# The main job: the three nodes on one executor, growing faults injected, the live health state shown.
 set -eo pipefail
 # shellcheck disable=SC1091
 source "$(dirname "${BASH_SOURCE[0]}")/env.sh"

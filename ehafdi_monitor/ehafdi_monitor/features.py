@@ -21,7 +21,6 @@ from functools import lru_cache
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 from scipy.signal import savgol_filter
-from scipy.stats import trim_mean
 
 FEATURE_NAMES = ("delay_time_s", "rise_time_s", "settling_time_s", "overshoot_ratio",
                  "peak_time_s", "spool_saturation_m", "spool_speed_max_m_s")
@@ -167,6 +166,13 @@ def _peak(y, ys, half_n, iterations) -> tuple[float, float]:
     return index, value
 
 
+def _trimmed_mean(x: np.ndarray, proportion: float) -> float:
+    """Mean without the lowest and highest `proportion` of the samples (scipy's trim_mean, minus
+    its per-call argument handling, which costs more than the arithmetic here)."""
+    cut = int(proportion * x.size)
+    return float(np.mean(np.partition(x, (cut, x.size - cut - 1))[cut:x.size - cut]))
+
+
 def _spool_features(s, ss, dt, config) -> tuple[float, float]:
     """Plateau reached while the current is saturated, and the speed of the ramp before it."""
     top = int(np.argmax(ss))
@@ -180,7 +186,7 @@ def _spool_features(s, ss, dt, config) -> tuple[float, float]:
     end = top + after[0] if after.size else len(ss)
     if (end - begin) * dt < config.plateau_min_s or before.size == 0:
         raise InvalidWindowError("spool never plateaus")
-    plateau = float(trim_mean(s[begin:end], config.plateau_trim))
+    plateau = _trimmed_mean(s[begin:end], config.plateau_trim)
 
     # The spool moves at V_S,max while the flapper is on its stop: fit the raw samples of that
     # straight ramp. It bends where the flapper leaves the stop, lower for a weaker torque motor,
@@ -220,7 +226,9 @@ def _sample_period(t_s: np.ndarray, config: FeatureConfig) -> float:
 
 def _smooth_jack(y: np.ndarray, dt: float, config: FeatureConfig) -> np.ndarray:
     window = _odd_window(config.smoothing_window_s, dt, config.smoothing_order)
-    return savgol_filter(y, window, config.smoothing_order, axis=-1)
+    # mirror edges: the smoothed signal only locates events, none of which sit at the window edges,
+    # and the default polynomial edge fit costs a third of the extraction time
+    return savgol_filter(y, window, config.smoothing_order, axis=-1, mode="mirror")
 
 
 def _smooth_spool(s: np.ndarray, dt: float, config: FeatureConfig) -> np.ndarray:

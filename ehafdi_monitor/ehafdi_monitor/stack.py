@@ -94,12 +94,20 @@ class DemoScript:
                                                       Parameter("gain_loss", value=gain_loss)])
 
 
-def build_stack(context=None, namespace: str = NAMESPACE, cli_args=None, console: bool = True):
-    """The three nodes (and the console) in one namespace; --ros-args remaps still apply."""
+def build_stack(context=None, namespace: str = NAMESPACE, cli_args=None, console: bool = True,
+                parameters: dict | None = None):
+    """The three nodes (and the console) in one namespace; --ros-args remaps still apply.
+
+    parameters: {node name: {parameter: value}} overrides, e.g. {"simulator_node": {"clogging": 0.1}}.
+    """
     kwargs = {"context": context, "namespace": namespace, "cli_args": cli_args}
-    simulator = SimulatorNode(**kwargs)
-    monitor = MonitorNode(**kwargs)
-    nodes = [simulator, FeatureNode(**kwargs), monitor]
+
+    def overrides(name):
+        return {"parameter_overrides": [Parameter(k, value=v) for k, v in (parameters or {}).get(name, {}).items()]}
+
+    simulator = SimulatorNode(**kwargs, **overrides("simulator_node"))
+    monitor = MonitorNode(**kwargs, **overrides("monitor_node"))
+    nodes = [simulator, FeatureNode(**kwargs, **overrides("feature_node")), monitor]
     if console:
         nodes.append(HealthConsole(simulator, monitor, **kwargs))
     return nodes
