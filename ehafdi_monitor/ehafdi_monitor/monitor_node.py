@@ -1,0 +1,265 @@
+"""ROS 2 monitor node: diagnoses every valid step window with the NN1-NN7 cascade, publishes health.
+
+Thin wrapper: the model file, normalisation and cascade are ehafdi_monitor.model_file, .features
+and .cascade. It refuses to run without a model trained for the current feature pipeline.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import rclpy
+import rclpy.executors
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from ehafdi_msgs.msg import FaultHealth, Health, StepFeatures
+from ehafdi_sim.step_test import STEP_M
+from ehafdi_sim.topics import DIAGNOSTICS, FEATURES, FEATURES_QOS, HEALTH, HEALTH_QOS
+
+from .cascade import TOPOLOGIES
+from .features import FEATURE_NAMES, normalise
+from .model_file import ModelFileError, load_model
+from .offline import pipeline_fingerprint
+
+MODEL_FILE_NAME = "ehafdi_model.pt"
+DIAGNOSTICS_PERIOD_S = 1.0
+DIAGNOSTICS_QOS = 10
+
+
+def default_model_path() -> str:
+    """The model shipped in share/ehafdi_monitor/models ('' if the package is not installed)."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        try:
+            return os.path.join(get_package_share_directory("ehafdi_monitor"), "models", MODEL_FILE_NAME)
+        except PackageNotFoundError:
+            return ""
+    except ImportError:
+        return ""
+
+
+def resolve_model_path(value: str) -> str:
+    """The model_file parameter: empty means the shipped model."""
+    return value or default_model_path()
+
+
+def actuator_name(node: Node) -> str:
+    """The actuator's name in diagnostics: the node namespace without the leading slash."""
+    return node.get_namespace().strip("/")
+
+
+def raw_features(msg: StepFeatures) -> np.ndarray:
+    """The seven raw features of a StepFeatures message, in FEATURE_NAMES order."""
+    return np.array([getattr(msg, name) for name in FEATURE_NAMES], dtype=float)
+
+
+def _range(low: float, high: float, description: str, read_only: bool = False) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, read_only=read_only,
+                               floating_point_range=[FloatingPointRange(from_value=low, to_value=high)])
+
+
+class MonitorNode(Node):
+    """Subscribes features, publishes health (latched) and /diagnostics."""
+
+    def __init__(self, **node_kwargs):
+        super().__init__("monitor_node", **node_kwargs)
+        try:
+            self._load(self.declare_parameter(
+                "model_file", "", ParameterDescriptor(
+                    description="trained cascade; empty: the model shipped with ehafdi_monitor",
+                    read_only=True)).value)
+        except ModelFileError:
+            self.destroy_node()
+            raise
+        self.stale_timeout_s = self.declare_parameter(
+            "stale_timeout_s", 3.0, _range(0.1, 3600.0, "no valid diagnosis for this long: STALE")).value
+        self.step_tolerance = self.declare_parameter(
+            "step_tolerance", 0.01, _range(0.0, 1.0, "allowed relative difference of |step amplitude| "
+                                                     "from the trained step")).value
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.actuator = actuator_name(self)
+        self.health_publisher = self.create_publisher(Health, HEALTH, HEALTH_QOS)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self.create_subscription(StepFeatures, FEATURES, self._on_features, FEATURES_QOS)
+
+        self.windows_received = 0
+        self.windows_diagnosed = 0
+        self.windows_invalid = 0
+        self.windows_outside_envelope = 0
+        self.callback_errors = 0
+        self.last_invalid_reason = ""
+        self.last_outside_envelope = ""
+        self.last_health: Health | None = None
+        self.last_diagnose_ms = math.nan
+        self._last_diagnosis_monotonic: float | None = None
+        self._last_features_monotonic: float | None = None
+        self._started_monotonic = time.monotonic()
+        # wall-clock pacing: diagnostics keep coming (STALE) even if a simulated clock stops
+        self.timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self.publish_diagnostics,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"model {self.model_id} from {self.model_path}; trained step "
+                               f"{self.trained_step_m:g} m")
+
+    def _load(self, parameter_value: str) -> None:
+        self.model_path = resolve_model_path(parameter_value)
+        if not self.model_path:
+            raise ModelFileError("no model_file given and the ehafdi_monitor package share directory "
+                                 "was not found; pass model_file:=PATH")
+        self.cascade, self.metadata = load_model(self.model_path, expected_fingerprint=pipeline_fingerprint(),
+                                                 expected_feature_names=FEATURE_NAMES)
+        nominal = np.asarray(self.metadata["nominal_features"], dtype=float)
+        if nominal.shape != (len(FEATURE_NAMES),) or not np.all(np.isfinite(nominal)) or np.any(nominal == 0):
+            raise ModelFileError(f"model file {self.model_path!r}: nominal_features must be "
+                                 f"{len(FEATURE_NAMES)} finite non-zero values, got {nominal.tolist()}")
+        self.nominal = nominal
+        self.model_id = str(self.metadata["model_id"])
+        envelope = self.metadata.get("training_envelope") or {}
+        step = envelope.get("step_m") if isinstance(envelope, dict) else None
+        if step is None:
+            self.get_logger().warning(f"model {self.model_id} records no trained step amplitude; "
+                                      f"assuming {STEP_M} m")
+            step = STEP_M
+        self.trained_step_m = abs(float(step))
+
+    def _on_set_parameters(self, parameters):
+        for p in parameters:
+            if p.name == "stale_timeout_s":
+                self.stale_timeout_s = p.value
+            elif p.name == "step_tolerance":
+                self.step_tolerance = p.value
+        return SetParametersResult(successful=True)
+
+    # ---- diagnosis path (kept short: window complete -> health published) --------------------
+
+    def _on_features(self, msg: StepFeatures) -> None:
+        try:
+            self._diagnose(msg)
+        except Exception as error:  # never let one bad message stop the monitor
+            self.callback_errors += 1
+            self.get_logger().error(f"features message {msg.window_index} not diagnosed: "
+                                    f"{type(error).__name__}: {error}", throttle_duration_sec=5.0)
+
+    def _diagnose(self, msg: StepFeatures) -> None:
+        self.windows_received += 1
+        self._last_features_monotonic = time.monotonic()
+        if not msg.valid:
+            self._count_invalid(msg.invalid_reason or "invalid window (no reason given)")
+            return
+        amplitude = abs(msg.step_amplitude_m)
+        if not abs(amplitude - self.trained_step_m) <= self.step_tolerance * self.trained_step_m:
+            self.windows_outside_envelope += 1
+            self.last_outside_envelope = (f"window {msg.window_index}: step {msg.step_amplitude_m:g} m, "
+                                          f"trained on {self.trained_step_m:g} m")
+            return
+        raw = raw_features(msg)
+        if not np.all(np.isfinite(raw)):
+            self._count_invalid("window marked valid but a feature is not finite")
+            return
+        started = time.perf_counter()
+        diagnosis = self.cascade.diagnose(normalise(raw, self.nominal))
+        health = Health(
+            clogging=FaultHealth(level=diagnosis.clogging_level, magnitude_pct=diagnosis.clogging_pct,
+                                 level_from_magnitude=diagnosis.clogging_level_from_pct),
+            gain_loss=FaultHealth(level=diagnosis.gain_loss_level, magnitude_pct=diagnosis.gain_loss_pct,
+                                  level_from_magnitude=diagnosis.gain_loss_level_from_pct),
+            topology=diagnosis.topology_code, consistent=diagnosis.consistent, model_id=self.model_id,
+            window_index=msg.window_index, window_start=msg.window_start, window_end=msg.window_end)
+        health.header.stamp = self.get_clock().now().to_msg()
+        self.health_publisher.publish(health)
+        self.last_diagnose_ms = (time.perf_counter() - started) * 1e3
+        self.last_health = health
+        self.windows_diagnosed += 1
+        self._last_diagnosis_monotonic = time.monotonic()
+        self.publish_diagnostics()
+
+    def _count_invalid(self, reason: str) -> None:
+        self.windows_invalid += 1
+        self.last_invalid_reason = reason
+
+    # ---- diagnostics -------------------------------------------------------------------------
+
+    def status(self) -> DiagnosticStatus:
+        """The actuator's DiagnosticStatus now (OK / WARN / ERROR from the last health, or STALE)."""
+        now = time.monotonic()
+        health = self.last_health
+        since = None if self._last_diagnosis_monotonic is None else now - self._last_diagnosis_monotonic
+        if since is None or since > self.stale_timeout_s:
+            level = DiagnosticStatus.STALE
+            if since is None:
+                message = f"no valid diagnosis yet ({now - self._started_monotonic:.1f} s since start)"
+            else:
+                message = f"no valid diagnosis for {since:.1f} s (timeout {self.stale_timeout_s:g} s)"
+            if self._last_features_monotonic is None:
+                message += "; no features received"
+            elif self.windows_invalid or self.windows_outside_envelope:
+                message += (f"; {self.windows_invalid} invalid, {self.windows_outside_envelope} outside "
+                            f"envelope")
+        else:
+            worst = max(health.clogging.level, health.gain_loss.level)
+            level = (DiagnosticStatus.OK if worst == 0 else
+                     DiagnosticStatus.ERROR if worst >= 3 else DiagnosticStatus.WARN)
+            faults = [f"{label} level {fault.level} ({fault.magnitude_pct:.1f} %)"
+                      for label, fault in (("clogging", health.clogging), ("gain loss", health.gain_loss))
+                      if fault.level > 0]
+            message = ", ".join(faults) if faults else "healthy"
+            if not health.consistent:
+                message += " (levels and magnitudes disagree)"
+
+        values = {"windows_diagnosed": self.windows_diagnosed, "windows_invalid": self.windows_invalid,
+                  "windows_outside_envelope": self.windows_outside_envelope,
+                  "last_invalid_reason": self.last_invalid_reason,
+                  "last_outside_envelope": self.last_outside_envelope, "model_id": self.model_id,
+                  "seconds_since_diagnosis": "never" if since is None else f"{since:.2f}",
+                  "callback_errors": self.callback_errors}
+        if health is not None:
+            values.update({
+                "clogging_level": health.clogging.level,
+                "clogging_magnitude_pct": f"{health.clogging.magnitude_pct:.3f}",
+                "gain_loss_level": health.gain_loss.level,
+                "gain_loss_magnitude_pct": f"{health.gain_loss.magnitude_pct:.3f}",
+                "topology": TOPOLOGIES[health.topology] if health.topology < len(TOPOLOGIES) else "?",
+                "consistent": health.consistent, "window_index": health.window_index,
+                "diagnose_ms": f"{self.last_diagnose_ms:.3f}"})
+        name = f"{self.actuator}: EHA health" if self.actuator else "EHA health"
+        return DiagnosticStatus(level=level, name=name, message=message, hardware_id=self.actuator,
+                                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+
+    def publish_diagnostics(self) -> None:
+        try:
+            array = DiagnosticArray(status=[self.status()])
+            array.header.stamp = self.get_clock().now().to_msg()
+            self.diagnostics_publisher.publish(array)
+        except Exception as error:
+            self.callback_errors += 1
+            self.get_logger().error(f"diagnostics not published: {type(error).__name__}: {error}",
+                                    throttle_duration_sec=5.0)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = MonitorNode()
+    except ModelFileError as error:
+        rclpy.logging.get_logger("monitor_node").error(f"cannot run without a usable model: {error}")
+        rclpy.try_shutdown()
+        return 1
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

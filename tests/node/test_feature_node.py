@@ -1,0 +1,331 @@
+"""Feature node: hand-made sample blocks in, StepFeatures out, as offline; bad input never crashes it."""
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+TIMEOUT_S = 10.0
+RATE_HZ = 10_000.0
+PERIOD_S = 1.0 / RATE_HZ
+BLOCK_N = 100
+EPOCH_NS = 1_765_000_000_000_000_000       # wall-clock-like stamps, as the simulator publishes them
+SOURCE_MODEL = Path(__file__).resolve().parents[2] / "ehafdi_monitor" / "models" / "ehafdi_model.pt"
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory):
+    """A model file whose metadata holds the nominal features; only the metadata matters here."""
+    from ehafdi_monitor.monitor_node import default_model_path
+    for candidate in (default_model_path(), str(SOURCE_MODEL)):
+        if candidate and Path(candidate).is_file():
+            return candidate
+    import torch
+    from ehafdi_monitor.cascade import NET_NAMES, Cascade
+    from ehafdi_monitor.features import FEATURE_NAMES
+    from ehafdi_monitor.model_file import save_model
+    from ehafdi_monitor.networks import LevelClassifier, MagnitudeEstimator
+    from ehafdi_monitor.offline import nominal_features, pipeline_fingerprint
+
+    torch.manual_seed(0)
+    classes = {"NN1": 3, "NN2": 2}
+    nets = {name: LevelClassifier(7, 9, classes.get(name, 4)) for name in NET_NAMES[:6]}
+    nets["NN7"] = MagnitudeEstimator(7, (12, 8), 2)
+    path = tmp_path_factory.mktemp("model") / "untrained.pt"
+    save_model(path, Cascade(nets), {"feature_names": list(FEATURE_NAMES), "nominal_features": nominal_features(),
+                                     "training_envelope": {"step_m": 0.01},
+                                     "simulator_fingerprint": pipeline_fingerprint()})
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def nominal(model_path):
+    from ehafdi_monitor.model_file import load_model
+    return np.asarray(load_model(model_path)[1]["nominal_features"])
+
+
+def sample_blocks(command, jack, spool, *, first_index=0, block_n=BLOCK_N):
+    """The SampleBlock messages of the three streams, in publishing order (command, jack, spool)."""
+    from builtin_interfaces.msg import Time
+    from ehafdi_msgs.msg import SampleBlock
+    from ehafdi_sim.topics import SENSOR_TOPICS
+
+    out = []
+    for k in range(0, len(command), block_n):
+        index = first_index + k
+        stamp_ns = EPOCH_NS + int(round(index * PERIOD_S * 1e9))
+        for topic, values in zip(SENSOR_TOPICS, (command, jack, spool)):
+            msg = SampleBlock(first_sample_index=index, sample_period_s=PERIOD_S)
+            msg.header.stamp = Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9)
+            msg.values_m = np.asarray(values[k:k + block_n], dtype=float).tolist()
+            out.append((topic, msg))
+    return out
+
+
+def stamp_ns(t):
+    return t.sec * 10**9 + t.nanosec
+
+
+def spin_until(executor, predicate, timeout_s=TIMEOUT_S):
+    deadline = time.monotonic() + timeout_s
+    while not predicate() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+    return predicate()
+
+
+class Harness:
+    """A feature node in namespace eha, fed by a test node publishing the three sensor topics."""
+
+    def __init__(self, context, **parameters):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from ehafdi_monitor.feature_node import FeatureNode
+        from ehafdi_msgs.msg import SampleBlock, StepFeatures
+        from ehafdi_sim.topics import FEATURES_QOS, SENSOR_QOS, SENSOR_TOPICS
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.parameter import Parameter
+
+        self.node = FeatureNode(context=context, namespace="eha",
+                                parameter_overrides=[Parameter(k, value=v) for k, v in parameters.items()])
+        self.tester = Node("feature_tester", namespace="eha", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        for node in (self.node, self.tester):
+            self.executor.add_node(node)
+        self.publishers = {t: self.tester.create_publisher(SampleBlock, t, SENSOR_QOS) for t in SENSOR_TOPICS}
+        self.features, self.diagnostics = [], []
+        self.tester.create_subscription(StepFeatures, "features", self.features.append, FEATURES_QOS)
+        self.tester.create_subscription(DiagnosticArray, "/diagnostics",
+                                        lambda m: self.diagnostics.extend(m.status), 10)
+        assert spin_until(self.executor, lambda: all(p.get_subscription_count() > 0
+                                                     for p in self.publishers.values())
+                          and self.node.features_publisher.get_subscription_count() > 0)
+
+    def send(self, messages, spin_every=30):
+        """Publish (topic, SampleBlock) pairs in order, letting the node keep up."""
+        for k, (topic, msg) in enumerate(messages):
+            self.publishers[topic].publish(msg)
+            if k % spin_every == spin_every - 1:
+                for _ in range(spin_every):
+                    self.executor.spin_once(timeout_sec=0)
+
+    def wait_for_features(self, n):
+        assert spin_until(self.executor, lambda: len(self.features) >= n), \
+            f"{len(self.features)} features messages, expected {n}"
+        spin_until(self.executor, lambda: False, timeout_s=0.1)   # and no more than that
+        return self.features
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.tester.destroy_node()
+
+
+@pytest.fixture
+def harness(ros_context, model_path):
+    h = Harness(ros_context, model_file=model_path)
+    yield h
+    h.close()
+
+
+def test_features_of_one_step_test_equal_the_offline_pipeline(harness, nominal):
+    """Blocks cut from simulate_step_tests (as offline.simulated_features simulates them) give the
+    same features through the node as offline, case by case."""
+    from ehafdi_monitor.features import FEATURE_NAMES
+    from ehafdi_monitor.offline import simulated_features
+    from ehafdi_monitor.windowing import REST_S, WINDOW_S
+    from ehafdi_sim.step_test import simulate_step_tests
+
+    cases = [(0.0, 0.0), (0.12, 0.0), (0.07, 0.14)]
+    offline, reasons = simulated_features([c for c, _ in cases], [g for _, g in cases])
+    assert not any(reasons)
+    rest_n = int(round(REST_S * RATE_HZ))
+    first = 0
+    for k, (clogging, gain_loss) in enumerate(cases):
+        r = simulate_step_tests([clogging], [gain_loss], rest_s=REST_S, duration_s=WINDOW_S)
+        # cases one after another on one stream: the node resumes after the jump in sample index
+        harness.send(sample_blocks(r.command_m[0], r.jack_m[0], r.spool_m[0], first_index=first))
+        msg = harness.wait_for_features(k + 1)[k]
+        assert msg.valid and msg.invalid_reason == ""
+        raw = np.array([getattr(msg, name) for name in FEATURE_NAMES])
+        np.testing.assert_allclose(raw, offline[k], rtol=1e-9, atol=0)
+        np.testing.assert_allclose(np.asarray(msg.normalised), offline[k] / nominal, rtol=1e-9)
+        assert (msg.step_from_m, msg.step_amplitude_m, msg.direction) == (0.0, pytest.approx(0.01), 1)
+        step_ns = EPOCH_NS + int(round((first + rest_n) * PERIOD_S * 1e9))
+        assert stamp_ns(msg.window_start) == step_ns
+        assert stamp_ns(msg.window_end) == step_ns + int(WINDOW_S * 1e9)
+        first += 10 * r.t_s.size        # the next case starts after a jump in sample index (a gap)
+    # the window count is the windower's; nothing was lost inside a response
+    assert [m.window_index for m in harness.features] == [0, 1, 2]
+    assert harness.node.aligner.counters.nan_samples == 0
+
+
+def _actuator_stream(steps, n_samples):
+    """Command (levels changing at the given sample indices) and the simulated jack and spool."""
+    from ehafdi_sim.parameters import EhaParameters
+    from ehafdi_sim.step_test import Actuator
+
+    command = np.zeros(n_samples)
+    for index, level in steps:
+        command[index:] = level
+    actuator = Actuator(EhaParameters())
+    jack, spool = actuator.advance(command)
+    return command, jack, spool
+
+
+def test_nan_duplicates_reordering_gaps_and_early_steps_give_invalid_windows_never_a_crash(harness):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from ehafdi_monitor.features import FEATURE_NAMES
+    from ehafdi_monitor.windowing import features_of_window, windows_from_record
+
+    steps = [(500, 0.01), (3000, 0.0), (5500, 0.01), (8000, 0.0), (9000, 0.01), (13000, 0.0)]
+    command, jack, spool = _actuator_stream(steps, 15500)
+    clean = windows_from_record(np.arange(command.size) * PERIOD_S, command, jack, spool)
+    assert [w.valid for w in clean] == [True, True, True, False, False, True]
+
+    jack_bad = jack.copy()
+    jack_bad[500 + 300] = np.nan                          # window 0: a NaN sample
+    messages = sample_blocks(command, jack_bad, spool)
+    by_index = lambda topic, index: next(i for i, (t, m) in enumerate(messages)    # noqa: E731
+                                         if t == topic and m.first_sample_index == index)
+    # window 1 (3000-5000): duplicated blocks and a block of the spool moved three blocks later
+    for index in (3500, 3600, 4000):
+        i = by_index("jack_position", index)
+        messages.insert(i + 1, messages[i])
+    i = by_index("spool_position", 4200)
+    messages.insert(i + 9, messages.pop(i))
+    # window 2 (5500-7500): one jack block never arrives
+    messages.pop(by_index("jack_position", 6000))
+    # windows 3 and 4: the step at 9000 falls inside the window opened at 8000 (in the stream itself)
+    # window 5 (13000-15000): jack blocks split in two, an empty and a malformed block in between
+    i = by_index("jack_position", 13500)
+    topic, whole = messages.pop(i)
+    halves = sample_blocks(command[13500:13600], jack[13500:13600], spool[13500:13600],
+                           first_index=13500, block_n=50)
+    messages[i:i] = [m for m in halves if m[0] == "jack_position"]
+    empty = sample_blocks(command[:1], jack[:1], spool[:1], first_index=14000)[0]
+    empty[1].values_m = []
+    zero_period = sample_blocks(command[:100], jack[:100], spool[:100], first_index=14000)[1]
+    zero_period[1].sample_period_s = 0.0
+    messages[i + 2:i + 2] = [empty, zero_period]
+
+    harness.send(messages)
+    got = harness.wait_for_features(6)
+    assert [m.window_index for m in got] == [0, 1, 2, 3, 4, 5]
+    expected = [(False, "non-finite"), (True, ""), (False, "gap"), (False, "cut short"),
+                (False, "step started before the previous response window closed"), (True, "")]
+    for msg, (valid, reason) in zip(got, expected):
+        assert msg.valid == valid, (msg.window_index, msg.invalid_reason)
+        assert reason in msg.invalid_reason, (msg.window_index, msg.invalid_reason)
+        assert stamp_ns(msg.window_start) == EPOCH_NS + steps[msg.window_index][0] * 100_000
+        assert msg.direction == (1 if steps[msg.window_index][1] > 0 else -1)
+        raw = np.array([getattr(msg, name) for name in FEATURE_NAMES])
+        if valid:
+            np.testing.assert_allclose(raw, features_of_window(clean[msg.window_index]), rtol=1e-9)
+        else:
+            assert np.all(np.isnan(raw)) and np.all(np.isnan(np.asarray(msg.normalised)))
+    # the cut-short window ends at the second step
+    assert stamp_ns(got[3].window_end) == pytest.approx(EPOCH_NS + 8999 * 100_000, abs=1)
+
+    c = harness.node.aligner.counters
+    assert c.nan_samples == 1 and c.duplicates == 3 and c.out_of_order >= 1
+    assert c.gaps == 1 and c.samples_lost == BLOCK_N
+    assert c.malformed == 2 and c.length_mismatches >= 1
+    assert harness.node.callback_errors == 0
+    status = harness.node.status()
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == DiagnosticStatus.WARN, status.message
+    assert "gaps +1" in status.message and "duplicates +3" in status.message
+    assert status.name == "eha/feature_node: sensor input" and status.hardware_id == "eha"
+    assert values["gaps"] == "1" and values["nan_samples"] == "1" and values["windows_invalid"] == "4"
+    assert values["windows_valid"] == "2"
+    assert values["last_invalid_reason"] == got[4].invalid_reason
+    # and it keeps working: the next clean step test gives a valid window
+    more = _actuator_stream([(500, 0.01)], 2600)
+    harness.send(sample_blocks(*more, first_index=20000))
+    assert harness.wait_for_features(7)[6].valid
+
+
+def test_without_a_model_raw_features_are_published_and_normalised_is_nan(ros_context, tmp_path):
+    from ehafdi_monitor.offline import simulated_features
+    from ehafdi_monitor.windowing import REST_S, WINDOW_S
+    from ehafdi_sim.step_test import simulate_step_tests
+
+    h = Harness(ros_context, model_file=str(tmp_path / "missing.pt"))
+    try:
+        assert h.node.nominal is None and h.node.normalisation.startswith("unavailable")
+        r = simulate_step_tests([0.0], [0.0], rest_s=REST_S, duration_s=WINDOW_S)
+        h.send(sample_blocks(r.command_m[0], r.jack_m[0], r.spool_m[0]))
+        msg = h.wait_for_features(1)[0]
+        assert msg.valid
+        assert msg.delay_time_s == pytest.approx(simulated_features(0.0, 0.0)[0][0, 0], rel=1e-9)
+        assert all(math.isnan(v) for v in msg.normalised)
+    finally:
+        h.close()
+
+
+def test_diagnostics_stale_until_input_then_ok_then_stale_when_it_stops(ros_context, model_path):
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    h = Harness(ros_context, model_file=model_path, input_timeout_s=0.3)
+    try:
+        assert spin_until(h.executor, lambda: h.diagnostics)        # the 1 Hz timer
+        first = h.diagnostics[-1]
+        assert first.name == "eha/feature_node: sensor input" and first.hardware_id == "eha"
+        assert first.level == DiagnosticStatus.STALE and "no sensor samples received yet" in first.message
+        h.send(sample_blocks(*_actuator_stream([], 1000)))
+        assert spin_until(h.executor, lambda: h.node.aligner.counters.samples_aligned == 1000)
+        assert h.node.status().level == DiagnosticStatus.OK
+        time.sleep(0.4)
+        status = h.node.status()
+        assert status.level == DiagnosticStatus.STALE and "no sensor samples for" in status.message
+    finally:
+        h.close()
+
+
+@pytest.fixture
+def serial_kernel():
+    """The simulator's compiled kernel on this thread only (see test_simulator_node.serial_kernel)."""
+    import numba
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    yield
+    numba.set_num_threads(threads)
+
+
+def test_simulator_to_feature_node_matches_the_batch_simulation(ros_context, model_path, serial_kernel):
+    """The simulator node's step tests through the feature node: the first (from rest) equals the
+    offline features; the next ones alternate direction."""
+    from ehafdi_monitor.features import FEATURE_NAMES
+    from ehafdi_monitor.offline import simulated_features
+    from ehafdi_sim.simulator_node import SimulatorNode
+    from rclpy.parameter import Parameter
+
+    offline, _ = simulated_features(0.12, 0.07)      # also loads the compiled kernel before the clock runs
+    h = Harness(ros_context, model_file=model_path)
+    # One executor runs all three nodes, as ehafdi-stack does: the simulator must leave it time to
+    # deliver the samples, so a modest real-time factor.
+    simulator = SimulatorNode(context=ros_context, namespace="eha", parameter_overrides=[
+        Parameter("clogging", value=0.12), Parameter("gain_loss", value=0.07),
+        Parameter("step_test_period_s", value=0.25), Parameter("real_time_factor", value=2.0)])
+    try:
+        # discovery before the first tick: the simulator publishes from sample 0 once spun
+        deadline = time.monotonic() + TIMEOUT_S
+        while time.monotonic() < deadline and not all(
+                p.get_subscription_count() > 0 for p in simulator.publishers_.values()):
+            time.sleep(0.01)
+        h.executor.add_node(simulator)
+        got = h.wait_for_features(3)[:3]
+        assert all(m.valid for m in got), [m.invalid_reason for m in got]
+        assert [m.direction for m in got] == [1, -1, 1]
+        raw = np.array([getattr(got[0], name) for name in FEATURE_NAMES])
+        np.testing.assert_allclose(raw[[0, 1, 2, 4]], offline[0][[0, 1, 2, 4]], atol=5e-5)   # times
+        np.testing.assert_allclose(raw[5:], offline[0][5:], rtol=1e-3)                       # spool
+        assert raw[3] == pytest.approx(offline[0][3], rel=1e-3)
+        starts = [stamp_ns(m.window_start) for m in got]
+        assert np.abs(np.diff(starts) - 250_000_000).max() <= 1
+        assert h.node.aligner.counters.problems() == 0
+    finally:
+        h.executor.remove_node(simulator)
+        simulator.destroy_node()
+        h.close()

@@ -1,0 +1,301 @@
+"""Monitor node: health from features, latched state, diagnostics levels, refusal of a bad model."""
+import os
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+TIMEOUT_S = 10.0
+REPO = Path(__file__).resolve().parents[2]
+SOURCE_MODEL = REPO / "ehafdi_monitor" / "models" / "ehafdi_model.pt"
+
+# (clogging %, gain loss %) -> (clogging level, gain-loss level): Tables I and II of the paper
+CASES = [((0, 0), (0, 0)), ((12, 0), (2, 0)), ((0, 21), (0, 3)), ((4, 2), (0, 0)),
+         ((7, 14), (1, 2)), ((17, 7), (3, 1))]
+
+
+def _quick_model(path):
+    """A small cascade trained in a few seconds, used only while no shipped model exists."""
+    from ehafdi_monitor.cascade import train_cascade
+    from ehafdi_monitor.dataset import DatasetConfig, build_dataset
+    from ehafdi_monitor.features import FEATURE_NAMES
+    from ehafdi_monitor.model_file import save_model
+    from ehafdi_monitor.offline import pipeline_fingerprint
+
+    config = DatasetConfig(grid_step=0.025, single_random=40, near_single_random=20, combined_random=64,
+                           noisy_copies=0, scaled_noise_copies=0)
+    data = build_dataset(config)
+    cascade, report = train_cascade(data.normalised, data.clogging * 100, data.gain_loss * 100,
+                                    splits=data.split, lm_options={"max_epochs": 150})
+    save_model(path, cascade, {"feature_names": list(FEATURE_NAMES), "nominal_features": data.nominal,
+                               "training_envelope": {"clogging_pct": [0, 25], "gain_loss_pct": [0, 25],
+                                                     "step_m": 0.01, "sensor_rate_hz": 10000.0},
+                               "simulator_fingerprint": pipeline_fingerprint(),
+                               "training_report": report})
+    return path
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory):
+    """The shipped model (installed share, else the source tree); a quick one if none is usable yet."""
+    from ehafdi_monitor.model_file import ModelFileError, load_model
+    from ehafdi_monitor.monitor_node import default_model_path
+    from ehafdi_monitor.offline import pipeline_fingerprint
+
+    for candidate in (default_model_path(), str(SOURCE_MODEL)):
+        if candidate and os.path.isfile(candidate):
+            try:
+                load_model(candidate, expected_fingerprint=pipeline_fingerprint())
+                return candidate
+            except ModelFileError as error:
+                warnings.warn(f"shipped model not usable ({error}); using a quickly trained one")
+    warnings.warn("no shipped model yet: the monitor tests use a quickly trained cascade")
+    return str(_quick_model(tmp_path_factory.mktemp("model") / "quick_model.pt"))
+
+
+@pytest.fixture(scope="module")
+def table_features():
+    """Raw features of the CASES from the offline pipeline (the same path as ehafdi-eval)."""
+    from ehafdi_monitor.offline import simulated_features
+    faults = np.array([case for case, _ in CASES], dtype=float) / 100
+    raw, reasons = simulated_features(faults[:, 0], faults[:, 1])
+    assert not any(reasons), reasons
+    return raw
+
+
+def features_message(raw, index, *, valid=True, reason="", step_m=0.01):
+    from builtin_interfaces.msg import Time
+    from ehafdi_monitor.features import FEATURE_NAMES
+    from ehafdi_msgs.msg import StepFeatures
+
+    msg = StepFeatures(window_index=index, step_from_m=0.0, step_amplitude_m=step_m,
+                       direction=1 if step_m > 0 else -1, valid=valid, invalid_reason=reason)
+    msg.window_start = Time(sec=100 + index, nanosec=1000)
+    msg.window_end = Time(sec=100 + index, nanosec=200_001_000)
+    for name, value in zip(FEATURE_NAMES, raw):
+        setattr(msg, name, float(value))
+    msg.normalised = np.full(7, np.nan)   # the monitor normalises the raw fields itself
+    return msg
+
+
+def spin_until(executor, predicate, timeout_s=TIMEOUT_S):
+    deadline = time.monotonic() + timeout_s
+    while not predicate() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+    return predicate()
+
+
+def status_values(status):
+    return {kv.key: kv.value for kv in status.values}
+
+
+class Harness:
+    """A monitor node in namespace eha and a test node feeding it features, on one executor."""
+
+    def __init__(self, context, model_path, **parameters):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from ehafdi_monitor.monitor_node import MonitorNode
+        from ehafdi_msgs.msg import Health, StepFeatures
+        from ehafdi_sim.topics import FEATURES_QOS, HEALTH_QOS
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.parameter import Parameter
+
+        overrides = [Parameter("model_file", value=str(model_path))]
+        overrides += [Parameter(k, value=v) for k, v in parameters.items()]
+        self.monitor = MonitorNode(context=context, namespace="eha", parameter_overrides=overrides)
+        self.tester = Node("monitor_tester", namespace="eha", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        for node in (self.monitor, self.tester):
+            self.executor.add_node(node)
+        self.health, self.diagnostics = [], []
+        self.features = self.tester.create_publisher(StepFeatures, "features", FEATURES_QOS)
+        self.tester.create_subscription(Health, "health", self.health.append, HEALTH_QOS)
+        self.tester.create_subscription(DiagnosticArray, "/diagnostics",
+                                        lambda m: self.diagnostics.extend(m.status), 10)
+        assert spin_until(self.executor, lambda: self.features.get_subscription_count() > 0
+                          and self.monitor.health_publisher.get_subscription_count() > 0)
+
+    def send(self, msg):
+        self.features.publish(msg)
+
+    def last_status(self):
+        mine = [s for s in self.diagnostics if s.name == "eha: EHA health"]
+        return mine[-1] if mine else None
+
+    def close(self):
+        self.executor.shutdown()
+        self.monitor.destroy_node()
+        self.tester.destroy_node()
+
+
+@pytest.fixture
+def harness(ros_context, model_path):
+    h = Harness(ros_context, model_path)
+    yield h
+    h.close()
+
+
+def test_health_levels_and_diagnostics_for_table_cases(harness, table_features, model_path):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from ehafdi_monitor.cascade import TOPOLOGIES, level_from_pct
+    from ehafdi_monitor.model_file import load_model
+
+    cascade, metadata = load_model(model_path)
+    model_id = metadata["model_id"]
+    offline = cascade.diagnose_batch(table_features / np.asarray(metadata["nominal_features"])).records()
+    for index, ((case, (clogging_level, gain_loss_level)), raw) in enumerate(zip(CASES, table_features)):
+        harness.send(features_message(raw, index))
+        assert spin_until(harness.executor, lambda: harness.health and harness.health[-1].window_index == index
+                          and (s := harness.last_status()) and status_values(s).get("window_index") == str(index))
+        health = harness.health[-1]
+        assert (health.clogging.level, health.gain_loss.level) == (clogging_level, gain_loss_level), case
+        assert health.clogging.magnitude_pct == pytest.approx(case[0], abs=0.5), case
+        assert health.gain_loss.magnitude_pct == pytest.approx(case[1], abs=0.5), case
+        assert health.clogging.level_from_magnitude == level_from_pct(health.clogging.magnitude_pct)
+        assert health.gain_loss.level_from_magnitude == level_from_pct(health.gain_loss.magnitude_pct)
+        # through ROS as offline (batch and single-row products differ in the last bits)
+        d = offline[index]
+        assert health.clogging.magnitude_pct == pytest.approx(d.clogging_pct, abs=1e-9)
+        assert health.gain_loss.magnitude_pct == pytest.approx(d.gain_loss_pct, abs=1e-9)
+        assert health.topology == d.topology_code and health.consistent == d.consistent
+        assert (TOPOLOGIES[health.topology] == "combined") == (min(case) > 0), case
+        assert health.consistent
+        assert health.model_id == model_id
+        assert (health.window_start.sec, health.window_start.nanosec) == (100 + index, 1000)
+        assert (health.window_end.sec, health.window_end.nanosec) == (100 + index, 200_001_000)
+
+        status = harness.last_status()
+        worst = max(clogging_level, gain_loss_level)
+        expected = (DiagnosticStatus.OK if worst == 0 else
+                    DiagnosticStatus.ERROR if worst == 3 else DiagnosticStatus.WARN)
+        assert status.level == expected, (case, status.message)
+        assert status.hardware_id == "eha"
+        values = status_values(status)
+        assert values["clogging_level"] == str(clogging_level)
+        assert values["gain_loss_level"] == str(gain_loss_level)
+        assert float(values["clogging_magnitude_pct"]) == pytest.approx(health.clogging.magnitude_pct, abs=1e-3)
+        assert values["topology"] == TOPOLOGIES[health.topology]
+        assert values["model_id"] == model_id
+        assert values["windows_diagnosed"] == str(index + 1)
+        assert float(values["diagnose_ms"]) < 20.0
+
+
+def test_invalid_and_out_of_envelope_windows_never_change_the_health(harness, table_features):
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    harness.send(features_message(table_features[1], 0))      # clogging 12 %: level 2
+    assert spin_until(harness.executor, lambda: harness.health)
+    before = harness.health[-1]
+    nan = np.full(7, np.nan)
+    harness.send(features_message(nan, 1, valid=False, reason="jack never reaches 50 % of the step"))
+    harness.send(features_message(table_features[2], 2, step_m=0.02))              # outside the envelope
+    harness.send(features_message(table_features[2], 3, step_m=-0.005))
+    harness.send(features_message(nan, 4, valid=True))                               # valid but NaN: invalid
+    assert spin_until(harness.executor, lambda: harness.monitor.windows_received == 5)
+    spin_until(harness.executor, lambda: False, timeout_s=0.2)
+    assert harness.health == [before]
+    assert harness.monitor.last_health.window_index == 0
+    assert (harness.monitor.windows_invalid, harness.monitor.windows_outside_envelope) == (2, 2)
+    status = harness.monitor.status()
+    values = status_values(status)
+    assert status.level == DiagnosticStatus.WARN       # still the clogging level 2 of window 0
+    assert values["window_index"] == "0"
+    assert values["windows_invalid"] == "2" and values["windows_outside_envelope"] == "2"
+    assert values["last_invalid_reason"] == "window marked valid but a feature is not finite"
+    assert "step -0.005 m" in values["last_outside_envelope"]
+    assert harness.monitor.callback_errors == 0
+
+
+def test_a_late_subscriber_gets_the_last_health(harness, table_features, ros_domain_id):
+    import rclpy
+    from ehafdi_msgs.msg import Health
+    from ehafdi_sim.topics import HEALTH_QOS
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    for index in (0, 1, 2):
+        harness.send(features_message(table_features[index], index))
+    assert spin_until(harness.executor, lambda: harness.monitor.windows_diagnosed == 3)
+
+    late_context = Context()
+    rclpy.init(context=late_context, domain_id=ros_domain_id)
+    late_executor = SingleThreadedExecutor(context=late_context)
+    late_node = Node("late_health_listener", namespace="eha", context=late_context)
+    late_executor.add_node(late_node)
+    try:
+        received = []
+        late_node.create_subscription(Health, "health", received.append, HEALTH_QOS)
+        deadline = time.monotonic() + TIMEOUT_S
+        while not received and time.monotonic() < deadline:
+            harness.executor.spin_once(timeout_sec=0.02)
+            late_executor.spin_once(timeout_sec=0.02)
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:
+            late_executor.spin_once(timeout_sec=0.02)
+        assert [m.window_index for m in received] == [2]
+        assert received[0].gain_loss.level == 3
+    finally:
+        late_executor.shutdown()
+        late_node.destroy_node()
+        late_context.try_shutdown()
+
+
+def test_diagnostics_are_stale_before_the_first_and_after_the_last_diagnosis(ros_context, model_path,
+                                                                             table_features):
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    h = Harness(ros_context, model_path, stale_timeout_s=0.5)
+    try:
+        assert spin_until(h.executor, lambda: h.last_status() is not None)   # the 1 Hz timer
+        first = h.last_status()
+        assert first.level == DiagnosticStatus.STALE
+        assert "no valid diagnosis yet" in first.message and "no features received" in first.message
+        assert status_values(first)["seconds_since_diagnosis"] == "never"
+
+        h.send(features_message(table_features[0], 0))
+        assert spin_until(h.executor, lambda: h.last_status().level == DiagnosticStatus.OK)
+        assert h.last_status().message == "healthy"
+        # nothing more arrives: STALE again at the next 1 Hz status, the last health kept as values
+        assert spin_until(h.executor, lambda: h.last_status().level == DiagnosticStatus.STALE, timeout_s=3.0)
+        stale = h.last_status()
+        assert "no valid diagnosis for" in stale.message
+        assert status_values(stale)["clogging_level"] == "0"
+        # invalid windows do not refresh it
+        h.send(features_message(np.full(7, np.nan), 1, valid=False, reason="gap in the sample stream"))
+        assert spin_until(h.executor, lambda: h.monitor.windows_invalid == 1)
+        assert h.monitor.status().level == DiagnosticStatus.STALE
+        assert status_values(h.monitor.status())["last_invalid_reason"] == "gap in the sample stream"
+    finally:
+        h.close()
+
+
+def test_a_missing_model_file_is_refused(ros_context, tmp_path):
+    from ehafdi_monitor.model_file import ModelFileError
+    from ehafdi_monitor.monitor_node import MonitorNode
+    from rclpy.parameter import Parameter
+
+    missing = tmp_path / "nowhere.pt"
+    with pytest.raises(ModelFileError, match="does not exist"):
+        MonitorNode(context=ros_context, parameter_overrides=[Parameter("model_file", value=str(missing))])
+
+
+def test_a_model_for_other_simulator_parameters_is_refused(ros_context, tmp_path, model_path):
+    from ehafdi_monitor.model_file import ModelFileError, load_model, save_model
+    from ehafdi_monitor.monitor_node import MonitorNode
+    from rclpy.parameter import Parameter
+
+    cascade, metadata = load_model(model_path)
+    wrong = tmp_path / "other_fingerprint.pt"
+    save_model(wrong, cascade, {**metadata, "simulator_fingerprint": "0123456789abcdef"})
+    with pytest.raises(ModelFileError, match="fingerprint"):
+        MonitorNode(context=ros_context, parameter_overrides=[Parameter("model_file", value=str(wrong))])
+
+
+def test_main_exits_non_zero_without_a_model(ros_domain_id, tmp_path):
+    from ehafdi_monitor.monitor_node import main
+
+    assert main(["--ros-args", "-p", f"model_file:={tmp_path / 'missing.pt'}"]) == 1
