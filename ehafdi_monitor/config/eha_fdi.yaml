@@ -15,9 +15,9 @@
   ros__parameters:
     window_s: 0.2
     min_step_m: 0.001
+    input_timeout_s: 1.0        # no sensor samples for this long -> sensor input STALE
 
 /**/monitor_node:
   ros__parameters:
     model_file: ""              # empty: the model shipped in share/ehafdi_monitor/models
     stale_timeout_s: 3.0        # no valid diagnosis for this long -> STALE
-    input_timeout_s: 1.0        # no features or sensor data for this long -> STALE

@@ -8,6 +8,8 @@ saturation): per-step numpy overhead would dominate, and a compiled loop paralle
 
 from __future__ import annotations
 
+import types
+
 import numba
 import numpy as np
 
@@ -149,6 +151,15 @@ def _integrate(state, gm, gq1, gp1, pfm, c, command, jack_noise, current_noise, 
         state[i, 5] = 1.0 if stuck else 0.0
 
 
+# One actuator gains nothing from threads and pays their wake-up on every block, which under load
+# cost 20x: the same source compiled without parallel=True (prange then runs as range). It gets
+# its own name, else numba's on-disk cache would hand one variant's machine code to the other.
+_integrate_serial = numba.njit(cache=True)(types.FunctionType(
+    _integrate.py_func.__code__.replace(co_name="_integrate_serial", co_qualname="_integrate_serial"),
+    _integrate.py_func.__globals__, "_integrate_serial"))
+PARALLEL_FROM_CASES = 8
+
+
 def steps_per_sample(params: EhaParameters, sensor_rate_hz: float) -> int:
     """Integration steps per sensor sample; the sensor period must be a whole number of steps."""
     from .parameters import ParameterError
@@ -179,6 +190,7 @@ def advance(state, params: EhaParameters, gains, command_m, sensor_rate_hz, jack
     jack = np.empty((n_cases, n_samples))
     spool = np.empty((n_cases, n_samples))
     spool_speed = np.empty((n_cases, n_samples))
-    _integrate(state, gm, gq1, gp1, pfm, _constants(params), command_m, jack_noise, current_noise,
-               steps_per_sample(params, sensor_rate_hz), jack, spool, spool_speed)
+    kernel = _integrate if n_cases >= PARALLEL_FROM_CASES else _integrate_serial
+    kernel(state, gm, gq1, gp1, pfm, _constants(params), command_m, jack_noise, current_noise,
+           steps_per_sample(params, sensor_rate_hz), jack, spool, spool_speed)
     return jack, spool, spool_speed

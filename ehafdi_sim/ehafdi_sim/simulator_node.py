@@ -28,6 +28,8 @@ def _range(low: float, high: float, description: str) -> ParameterDescriptor:
                                floating_point_range=[FloatingPointRange(from_value=low, to_value=high)])
 
 
+MAX_BLOCKS_PER_TICK = 5   # catch-up per timer tick; more is a burst the subscribers cannot take
+
 PARAMETERS = {  # name: (default, descriptor)
     "clogging": (0.0, _range(0.0, 0.5, "first-stage filter clogging, damage fraction K_clog")),
     "gain_loss": (0.0, _range(0.0, 0.5, "torque-motor gain loss, damage fraction K_GM")),
@@ -67,6 +69,7 @@ class SimulatorNode(Node):
                                 if value("publish_clock") else None)
         self.create_subscription(Float64, POSITION_COMMAND, self._on_position_command, 10)
         self.rejected_commands = 0
+        self.lagged_blocks = 0
 
         self.sample_index = 0
         self._pending_rate = None
@@ -120,9 +123,15 @@ class SimulatorNode(Node):
     def _tick(self) -> None:
         """Publish every block that is due by the wall clock times the real-time factor."""
         due_s = (time.monotonic() - self.wall_start) * self.real_time_factor
-        for _ in range(50):   # bound the work per tick so the executor stays responsive
-            if self.sim_time_s + self.block_period_s > due_s:
-                break
+        behind = int((due_s - self.sim_time_s) / self.block_period_s)
+        if behind > MAX_BLOCKS_PER_TICK:
+            # A burst would overflow the subscribers' queues; run slower than asked instead.
+            self.wall_start += (behind - MAX_BLOCKS_PER_TICK) * self.block_period_s / self.real_time_factor
+            self.lagged_blocks += behind - MAX_BLOCKS_PER_TICK
+            self.get_logger().warning(f"cannot keep {self.real_time_factor:g}x real time: "
+                                      f"{self.lagged_blocks} blocks behind so far",
+                                      throttle_duration_sec=5.0)
+        for _ in range(min(behind, MAX_BLOCKS_PER_TICK)):
             self._publish_block()
         if self.clock_publisher is not None:
             self.clock_publisher.publish(ClockMsg(clock=Time(nanoseconds=int(self.sim_time_s * 1e9)).to_msg()))
