@@ -16,7 +16,7 @@ from .model_file import ModelFileError, load_model
 from .offline import pipeline_fingerprint
 
 MODEL_NAME = "ehafdi_model.pt"
-STEP_TOLERANCE = 0.02   # the nets know a 0.01 m step only: accept +-2 % of it
+STEP_TOLERANCE = 0.01   # the nets know a 0.01 m step only: accept +-1 % of it
 
 
 def default_model_path() -> Path:
@@ -42,7 +42,8 @@ class Diagnoser:
         self.metadata = metadata
         self.model_id: str = metadata["model_id"]
         self.nominal = np.asarray(metadata["nominal_features"], dtype=float)
-        self.step_m = float(metadata["training_envelope"]["step_m"])
+        self.step_m = abs(float(metadata["training_envelope"]["step_m"]))
+        self.step_tolerance = STEP_TOLERANCE
 
     @classmethod
     def from_file(cls, path: str | os.PathLike | None = None, *, expected_fingerprint: str | None = None) -> "Diagnoser":
@@ -54,8 +55,8 @@ class Diagnoser:
 
     def envelope_problem(self, step_m: float) -> str:
         """Why a window lies outside the training envelope; empty when it does not."""
-        if not abs(abs(step_m) - self.step_m) <= STEP_TOLERANCE * self.step_m:
-            return f"step of {abs(step_m):.4g} m; the model knows {self.step_m:g} m steps only"
+        if not abs(abs(step_m) - self.step_m) <= self.step_tolerance * self.step_m:
+            return f"step of {step_m:.4g} m; the model knows {self.step_m:g} m steps only"
         return ""
 
     def normalised(self, raw_features) -> np.ndarray:

@@ -13,8 +13,6 @@ from collections import deque
 from functools import partial
 
 import numpy as np
-import rclpy
-import rclpy.executors
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
@@ -23,6 +21,7 @@ from rclpy.node import Node
 
 from ehafdi_msgs.msg import SampleBlock, StepFeatures
 from ehafdi_sim.parameters import EhaParameters
+from ehafdi_sim.node_runner import publish_status, spin
 from ehafdi_sim.topics import DIAGNOSTICS, FEATURES, FEATURES_QOS, SENSOR_QOS, SENSOR_TOPICS
 
 from .alignment import StreamAligner, feed_windower
@@ -194,27 +193,12 @@ class FeatureNode(Node):
                                 values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
 
     def publish_diagnostics(self) -> None:
-        try:
-            array = DiagnosticArray(status=[self.status()])
-            array.header.stamp = self.get_clock().now().to_msg()
-            self.diagnostics_publisher.publish(array)
-        except Exception as error:
+        if not publish_status(self, self.diagnostics_publisher, self.status()):
             self.callback_errors += 1
-            self.get_logger().error(f"diagnostics not published: {type(error).__name__}: {error}",
-                                    throttle_duration_sec=5.0)
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = FeatureNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin(FeatureNode, args)
 
 
 if __name__ == "__main__":

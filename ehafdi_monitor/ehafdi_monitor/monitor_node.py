@@ -7,42 +7,31 @@ and .cascade. It refuses to run without a model trained for the current feature 
 from __future__ import annotations
 
 import math
-import os
 import sys
 import time
 
 import numpy as np
-import rclpy
-import rclpy.executors
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from ehafdi_msgs.msg import FaultHealth, Health, StepFeatures
-from ehafdi_sim.step_test import STEP_M
+from ehafdi_sim.node_runner import publish_status, spin
 from ehafdi_sim.topics import DIAGNOSTICS, FEATURES, FEATURES_QOS, HEALTH, HEALTH_QOS
 
+from . import diagnosis
 from .cascade import TOPOLOGIES
-from .features import FEATURE_NAMES, normalise
-from .model_file import ModelFileError, load_model
-from .offline import pipeline_fingerprint
+from .features import FEATURE_NAMES
+from .model_file import ModelFileError
 
-MODEL_FILE_NAME = "ehafdi_model.pt"
 DIAGNOSTICS_PERIOD_S = 1.0
 DIAGNOSTICS_QOS = 10
 
 
 def default_model_path() -> str:
-    """The model shipped in share/ehafdi_monitor/models ('' if the package is not installed)."""
-    try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-        try:
-            return os.path.join(get_package_share_directory("ehafdi_monitor"), "models", MODEL_FILE_NAME)
-        except PackageNotFoundError:
-            return ""
-    except ImportError:
-        return ""
+    """The model shipped in share/ehafdi_monitor/models (the source tree's when not installed)."""
+    return str(diagnosis.default_model_path())
 
 
 def resolve_model_path(value: str) -> str:
@@ -83,6 +72,7 @@ class MonitorNode(Node):
         self.step_tolerance = self.declare_parameter(
             "step_tolerance", 0.01, _range(0.0, 1.0, "allowed relative difference of |step amplitude| "
                                                      "from the trained step")).value
+        self.diagnoser.step_tolerance = self.step_tolerance
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.actuator = actuator_name(self)
@@ -110,31 +100,16 @@ class MonitorNode(Node):
 
     def _load(self, parameter_value: str) -> None:
         self.model_path = resolve_model_path(parameter_value)
-        if not self.model_path:
-            raise ModelFileError("no model_file given and the ehafdi_monitor package share directory "
-                                 "was not found; pass model_file:=PATH")
-        self.cascade, self.metadata = load_model(self.model_path, expected_fingerprint=pipeline_fingerprint(),
-                                                 expected_feature_names=FEATURE_NAMES)
-        nominal = np.asarray(self.metadata["nominal_features"], dtype=float)
-        if nominal.shape != (len(FEATURE_NAMES),) or not np.all(np.isfinite(nominal)) or np.any(nominal == 0):
-            raise ModelFileError(f"model file {self.model_path!r}: nominal_features must be "
-                                 f"{len(FEATURE_NAMES)} finite non-zero values, got {nominal.tolist()}")
-        self.nominal = nominal
-        self.model_id = str(self.metadata["model_id"])
-        envelope = self.metadata.get("training_envelope") or {}
-        step = envelope.get("step_m") if isinstance(envelope, dict) else None
-        if step is None:
-            self.get_logger().warning(f"model {self.model_id} records no trained step amplitude; "
-                                      f"assuming {STEP_M} m")
-            step = STEP_M
-        self.trained_step_m = abs(float(step))
+        self.diagnoser = diagnosis.Diagnoser.from_file(self.model_path)
+        self.model_id = self.diagnoser.model_id
+        self.trained_step_m = self.diagnoser.step_m
 
     def _on_set_parameters(self, parameters):
         for p in parameters:
             if p.name == "stale_timeout_s":
                 self.stale_timeout_s = p.value
             elif p.name == "step_tolerance":
-                self.step_tolerance = p.value
+                self.step_tolerance = self.diagnoser.step_tolerance = p.value
         return SetParametersResult(successful=True)
 
     # ---- diagnosis path (kept short: window complete -> health published) --------------------
@@ -153,24 +128,23 @@ class MonitorNode(Node):
         if not msg.valid:
             self._count_invalid(msg.invalid_reason or "invalid window (no reason given)")
             return
-        amplitude = abs(msg.step_amplitude_m)
-        if not abs(amplitude - self.trained_step_m) <= self.step_tolerance * self.trained_step_m:
+        problem = self.diagnoser.envelope_problem(msg.step_amplitude_m)
+        if problem:
             self.windows_outside_envelope += 1
-            self.last_outside_envelope = (f"window {msg.window_index}: step {msg.step_amplitude_m:g} m, "
-                                          f"trained on {self.trained_step_m:g} m")
+            self.last_outside_envelope = f"window {msg.window_index}: {problem}"
             return
         raw = raw_features(msg)
         if not np.all(np.isfinite(raw)):
             self._count_invalid("window marked valid but a feature is not finite")
             return
         started = time.perf_counter()
-        diagnosis = self.cascade.diagnose(normalise(raw, self.nominal))
+        result = self.diagnoser.diagnose(raw)
         health = Health(
-            clogging=FaultHealth(level=diagnosis.clogging_level, magnitude_pct=diagnosis.clogging_pct,
-                                 level_from_magnitude=diagnosis.clogging_level_from_pct),
-            gain_loss=FaultHealth(level=diagnosis.gain_loss_level, magnitude_pct=diagnosis.gain_loss_pct,
-                                  level_from_magnitude=diagnosis.gain_loss_level_from_pct),
-            topology=diagnosis.topology_code, consistent=diagnosis.consistent, model_id=self.model_id,
+            clogging=FaultHealth(level=result.clogging_level, magnitude_pct=result.clogging_pct,
+                                 level_from_magnitude=result.clogging_level_from_pct),
+            gain_loss=FaultHealth(level=result.gain_loss_level, magnitude_pct=result.gain_loss_pct,
+                                  level_from_magnitude=result.gain_loss_level_from_pct),
+            topology=result.topology_code, consistent=result.consistent, model_id=self.model_id,
             window_index=msg.window_index, window_start=msg.window_start, window_end=msg.window_end)
         health.header.stamp = self.get_clock().now().to_msg()
         self.health_publisher.publish(health)
@@ -233,32 +207,12 @@ class MonitorNode(Node):
                                 values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
 
     def publish_diagnostics(self) -> None:
-        try:
-            array = DiagnosticArray(status=[self.status()])
-            array.header.stamp = self.get_clock().now().to_msg()
-            self.diagnostics_publisher.publish(array)
-        except Exception as error:
+        if not publish_status(self, self.diagnostics_publisher, self.status()):
             self.callback_errors += 1
-            self.get_logger().error(f"diagnostics not published: {type(error).__name__}: {error}",
-                                    throttle_duration_sec=5.0)
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = MonitorNode()
-    except ModelFileError as error:
-        rclpy.logging.get_logger("monitor_node").error(f"cannot run without a usable model: {error}")
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin(MonitorNode, args)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ import types
 import numba
 import numpy as np
 
-from .parameters import EhaParameters, faulted_gains
+from .parameters import EhaParameters
 
 # Columns of the state array.
 FLAPPER, FLAPPER_SPEED, SPOOL, JACK, JACK_SPEED, STUCK = range(6)

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import math
+import sys
 import time
 
-import numpy as np
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -17,6 +16,7 @@ from std_msgs.msg import Float64
 from ehafdi_msgs.msg import SampleBlock
 
 from .model import steps_per_sample
+from .node_runner import spin
 from .parameters import EhaParameters, FaultState, ParameterError
 from .schedule import StepTestSchedule
 from .step_test import Actuator, STEP_M
@@ -154,17 +154,9 @@ class SimulatorNode(Node):
         self.sim_time_s = self.sample_index / self.rate_hz
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = SimulatorNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return spin(SimulatorNode, args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -205,7 +205,7 @@ def test_invalid_and_out_of_envelope_windows_never_change_the_health(harness, ta
     assert values["window_index"] == "0"
     assert values["windows_invalid"] == "2" and values["windows_outside_envelope"] == "2"
     assert values["last_invalid_reason"] == "window marked valid but a feature is not finite"
-    assert "step -0.005 m" in values["last_outside_envelope"]
+    assert "step of -0.005 m" in values["last_outside_envelope"]
     assert harness.monitor.callback_errors == 0
 
 
