@@ -24,6 +24,7 @@ class DatasetConfig:
     single_random: int = 150            # random single-fault cases per fault (the other exactly 0)
     near_single_random: int = 100       # per fault, the other below presence_threshold (tiny but present)
     combined_random: int = 1024         # scrambled Sobol points over the square
+    healthy_random: int = 100           # both faults below presence_threshold: NN1's 'none' class
     presence_threshold: float = 0.01    # a fault below this counts as absent
     noise_jack_m: float = 10e-6         # the robustness test of [P17] Table III (eha_model §2.7)
     noise_spool_m: float = 1e-6
@@ -43,8 +44,9 @@ def fault_cases(config: DatasetConfig) -> tuple[np.ndarray, np.ndarray]:
     near = rng.uniform(0, top, config.near_single_random)
     tiny = rng.uniform(0, config.presence_threshold, config.near_single_random)
     sobol = qmc.Sobol(2, seed=config.seed).random(config.combined_random) * top
-    clogging = np.concatenate([grid_c, single, np.zeros_like(single), near, tiny, sobol[:, 0]])
-    gain_loss = np.concatenate([grid_g, np.zeros_like(single), single, tiny, near, sobol[:, 1]])
+    healthy = rng.uniform(0, config.presence_threshold, (2, config.healthy_random))
+    clogging = np.concatenate([grid_c, single, np.zeros_like(single), near, tiny, sobol[:, 0], healthy[0]])
+    gain_loss = np.concatenate([grid_g, np.zeros_like(single), single, tiny, near, sobol[:, 1], healthy[1]])
     return clogging, gain_loss
 
 

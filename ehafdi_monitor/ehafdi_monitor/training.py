@@ -23,7 +23,7 @@ from .offline import pipeline_fingerprint
 # NN1 separates 'present' from 'absent' at the 1 % threshold, which no level depends on:
 # capping its epochs saves most of the training time at no cost to the levels.
 NET_LM_OPTIONS = {"NN1": {"max_epochs": 200}}
-QUICK = DatasetConfig(grid_step=0.025, single_random=40, near_single_random=30, combined_random=128,
+QUICK = DatasetConfig(grid_step=0.025, single_random=40, near_single_random=30, combined_random=128, healthy_random=20,
                       noisy_copies=1, scaled_noise_copies=0)
 
 
