@@ -19,8 +19,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.ndimage import uniform_filter1d
-from scipy.signal import savgol_filter
+from scipy.ndimage import convolve1d, uniform_filter1d
+from scipy.signal import savgol_coeffs
 
 FEATURE_NAMES = ("delay_time_s", "rise_time_s", "settling_time_s", "overshoot_ratio",
                  "peak_time_s", "spool_saturation_m", "spool_speed_max_m_s")
@@ -205,8 +205,12 @@ def _spool_features(s, ss, dt, config) -> tuple[float, float]:
 
 
 def _line_fit(x: np.ndarray) -> np.ndarray:
-    """Least-squares intercept and slope (per sample) of x."""
-    return np.polynomial.polynomial.polyfit(np.arange(x.size, dtype=float), x, 1)
+    """Least-squares intercept and slope (per sample) of x, in closed form (polyfit's set-up
+    costs more than the arithmetic here)."""
+    i = np.arange(x.size, dtype=float) - 0.5 * (x.size - 1)
+    mean = float(np.mean(x))
+    slope = float(i @ (x - mean)) / float(i @ i)
+    return np.array([mean - slope * 0.5 * (x.size - 1), slope])
 
 
 def _sample_period(t_s: np.ndarray, config: FeatureConfig) -> float:
@@ -226,9 +230,15 @@ def _sample_period(t_s: np.ndarray, config: FeatureConfig) -> float:
 
 def _smooth_jack(y: np.ndarray, dt: float, config: FeatureConfig) -> np.ndarray:
     window = _odd_window(config.smoothing_window_s, dt, config.smoothing_order)
-    # mirror edges: the smoothed signal only locates events, none of which sit at the window edges,
-    # and the default polynomial edge fit costs a third of the extraction time
-    return savgol_filter(y, window, config.smoothing_order, axis=-1, mode="mirror")
+    # A Savitzky-Golay filter (savgol_filter's own convolution, its coefficients computed once).
+    # Mirror edges: the smoothed signal only locates events, none of which sit at the window
+    # edges, and the default polynomial edge fit costs a third of the extraction time.
+    return convolve1d(y, _savgol_coefficients(window, config.smoothing_order), axis=-1, mode="mirror")
+
+
+@lru_cache(maxsize=8)
+def _savgol_coefficients(window: int, order: int) -> np.ndarray:
+    return savgol_coeffs(window, order)
 
 
 def _smooth_spool(s: np.ndarray, dt: float, config: FeatureConfig) -> np.ndarray:
