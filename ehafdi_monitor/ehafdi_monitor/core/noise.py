@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 # Differences beyond this many robust sigmas are glitches, not noise. At 5 sigma a white Gaussian
@@ -31,16 +32,11 @@ class NoiseEstimate:
     spool_samples: int
 
 
-def quantisation_step(d: np.ndarray) -> float:
+def quantisation_step(d) -> float:
     """The step of an ADC's lattice seen in sample differences d, or 0 when the samples do not
-    lie on one (every nonzero difference a whole number of the smallest)."""
-    steps = np.abs(d[d != 0.0])
-    if steps.size < 5:
-        return 0.0
-    q = float(np.min(steps))
-    multiples = steps / q
-    on_lattice = np.abs(multiples - np.round(multiples)) <= 1e-6 * np.maximum(multiples, 1.0)
-    return q if np.mean(on_lattice) >= 0.99 else 0.0
+    lie on one (at least 99 % of the nonzero differences a whole number of the smallest)."""
+    d = np.asarray(d, dtype=float)
+    return float(_lattice_step(np.abs(d[d != 0.0])))
 
 
 def sigma_from_differences(x) -> tuple[float, int]:
@@ -48,12 +44,39 @@ def sigma_from_differences(x) -> tuple[float, int]:
     differences used. NaN samples are skipped. Quantised samples never read below the
     quantisation noise q/sqrt(12): without noise to dither it, a constant reads as one level,
     while its error against a model is still up to half a step."""
-    x = np.asarray(x, dtype=float)
+    sigma, n = _sigma_from_differences(np.ascontiguousarray(x, dtype=float).ravel())
+    return float(sigma), int(n)
+
+
+# Compiled: each window takes several of these estimates, and on a few hundred samples numpy's
+# per-call overhead is most of their cost.
+
+@numba.njit(cache=True)
+def _lattice_step(steps):
+    if steps.size < 5:
+        return 0.0
+    q = steps.min()
+    off_allowed = 0.01 * steps.size
+    off = 0
+    for step in steps:
+        multiple = step / q
+        if abs(multiple - np.rint(multiple)) > 1e-6 * max(multiple, 1.0):
+            off += 1
+            if off > off_allowed:
+                return 0.0
+    return q
+
+
+@numba.njit(cache=True)
+def _sigma_from_differences(x):
     d = np.diff(x)
     d = d[np.isfinite(d)]
     if d.size < 2:
-        return float("nan"), 0
-    spread = _MAD_TO_SIGMA * float(np.median(np.abs(d - np.median(d))))
+        return np.nan, 0
+    spread = _MAD_TO_SIGMA * np.median(np.abs(d - np.median(d)))
     kept = d if spread == 0.0 else d[np.abs(d) <= OUTLIER_SIGMAS * spread]
-    variance = max(float(np.mean(kept * kept) / 2.0), quantisation_step(kept) ** 2 / 12.0)
-    return max(float(np.sqrt(variance)), RESOLUTION_FLOOR_M), int(kept.size)
+    if kept.size == 0:
+        return np.nan, 0
+    q = _lattice_step(np.abs(kept[kept != 0.0]))
+    variance = max(np.mean(kept * kept) / 2.0, q * q / 12.0)
+    return max(np.sqrt(variance), RESOLUTION_FLOOR_M), kept.size
