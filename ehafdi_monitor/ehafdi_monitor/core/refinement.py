@@ -182,22 +182,31 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
         fed[:, lost_rest] += thetas[:, 2:]
         return fed
 
-    def simulate(thetas: np.ndarray, n_sim: int, command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        m = len(thetas)
+    def simulate(thetas: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Model jack and spool over the command's samples, and the plateau, per parameter row."""
+        m, n = len(thetas), command.size
         gains = faulted_gains(params, thetas[:, 0], thetas[:, 1], law, extrapolate=True)
         state = model.initial_state(m, float(jack[0]))
-        _, s, _ = model.advance(state, params, gains, np.broadcast_to(command, (m, n_sim)), rate_hz,
-                                jack_feedback_m=feedback(thetas, n_sim), sampled_feedback=sampled_feedback)
-        return s[:, burn_in:], sign * _plateau_m(params, gains)
+        j, s, _ = model.advance(state, params, gains, np.broadcast_to(command, (m, n)), rate_hz,
+                                jack_feedback_m=feedback(thetas, n), sampled_feedback=sampled_feedback)
+        return j, s, sign * _plateau_m(params, gains)
+
+    # After the fit, the model is compared with the record over the horizon (the novelty test).
+    n_horizon = min(jack.size, n_pre + max(k_end, int(round(config.horizon_s * rate_hz))))
+    if not np.all(np.isfinite(jack[:n_horizon])):
+        n_horizon = n_pre + k_end       # a lost sample later on: compare only the fitted part
+    horizon_command = np.full(n_horizon, step_from_m + step_m)
+    horizon_command[:n_pre] = step_from_m
 
     n_lost = lost_rest.size
     steps = np.concatenate([[config.difference_step] * 2, np.full(n_lost, SENSITIVITY_STEP_M)])
     theta = np.concatenate([np.clip(np.asarray(seed, dtype=float), -0.5, 0.95), np.zeros(n_lost)])
-    jacobian = prior_weight = None
+    jacobian = prior_weight = replayed = None
     for iteration in range(1, config.max_iterations + 1):
         if jacobian is None:
             n_sim, command, dynamic, plateau = split(float(theta[0]))
-            s, top = simulate(np.vstack([theta, theta + np.diag(steps)]), n_sim, command)
+            _, s, top = simulate(np.vstack([theta, theta + np.diag(steps)]), command)
+            s = s[:, burn_in:]
             jacobian = np.vstack([((s[1:] - s[0]) / steps[:, None]).T,
                                   np.tile((top[1:] - top[0]) / steps, (plateau.size, 1))])
             # The prior of a lost reading, in the spool residual's units: N(0, LOST_SAMPLE_VARIANCE sigma_j^2).
@@ -205,11 +214,18 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
             prior_weight = plateau_sigma / (np.sqrt(LOST_SAMPLE_VARIANCE) * jack_sigma_m)
             jacobian = np.vstack([jacobian, np.hstack([np.zeros((n_lost, 2)), prior_weight * np.eye(n_lost)])])
             s, top = s[0], top[0]
+            replayed = None
         else:
-            s, top = (a[0] for a in simulate(theta[None], n_sim, command))
+            # over the whole horizon: the iterate that converges is within the tolerance of the
+            # fit, so its replay serves the novelty test without one more integration
+            model_jack, model_spool, top = (a[0] for a in simulate(theta[None], horizon_command))
+            replayed = theta.copy(), model_jack, model_spool
+            s = model_spool[burn_in:n_sim]
         residual = np.concatenate([dynamic - s, plateau - top, -prior_weight * theta[2:]])
         rows = np.isfinite(residual)         # lost spool samples carry no information
-        delta = np.linalg.lstsq(jacobian[rows], residual[rows], rcond=None)[0]
+        fitted_rows = jacobian[rows]
+        # normal equations: a few columns, and the covariance inverts J'J anyway
+        delta = np.linalg.solve(fitted_rows.T @ fitted_rows, fitted_rows.T @ residual[rows])
         theta = theta + delta
         theta[:2] = np.clip(theta[:2], -0.9, 0.95)
         if np.max(np.abs(delta[:2])) < config.tolerance:
@@ -218,24 +234,19 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
             jacobian = None     # still far from the optimum: the seed's Jacobian is not good enough
     else:
         raise RefinementError(f"the fit did not converge in {config.max_iterations} iterations")
-    # The converged model over the horizon: exact residuals of the fit, and of what came after.
-    n_horizon = min(jack.size, n_pre + max(k_end, int(round(config.horizon_s * rate_hz))))
-    if not np.all(np.isfinite(jack[:n_horizon])):
-        n_horizon = n_pre + k_end       # a lost sample later on: compare only the fitted part
-    command = np.full(n_horizon, step_from_m + step_m)
-    command[:n_pre] = step_from_m
-    replay = feedback(theta[None], n_horizon)[0]
-    gains = faulted_gains(params, theta[:1], theta[1:2], law, extrapolate=True)
-    model_jack, model_spool, _ = model.advance(model.initial_state(1, float(jack[0])), params, gains,
-                                               command[None], rate_hz, jack_feedback_m=replay[None],
-                                               sampled_feedback=sampled_feedback)
-    spool_residual = spool[:n_horizon] - model_spool[0]
+    # The converged model over the horizon: residuals of the fit, and of what came after.
+    if replayed is None:          # converged on the iteration that made the Jacobian
+        replayed = (theta, *(a[0] for a in simulate(theta[None], horizon_command)[:2]))
+    theta_replayed, model_jack, model_spool = replayed
+    replay = feedback(theta_replayed[None], n_horizon)[0]
+    command = horizon_command
+    spool_residual = spool[:n_horizon] - model_spool
     fitted = spool_residual[burn_in:n_pre + k_end]
     lost_later = ~np.isfinite(jack_seen[:n_horizon])
     lost_later[:n_pre] = False                    # the rest's lost readings are fitted
-    sensitivity = lost_feedback_sensitivity(params, theta[:2], law, command, replay, lost_later,
-                                            rate_hz, sampled_feedback, model_spool[0])
-    jack_residual = jack_seen[burn_in:n_horizon] - model_jack[0, burn_in:]
+    sensitivity = lost_feedback_sensitivity(params, theta_replayed[:2], law, command, replay, lost_later,
+                                            rate_hz, sampled_feedback, model_spool)
+    jack_residual = jack_seen[burn_in:n_horizon] - model_jack[burn_in:]
     jack_residual = jack_residual - np.nanmean(jack_residual[:n_pre - burn_in])
     held_fit = fitted[np.isfinite(fitted)]
     residual_sigma = max(float(np.sqrt(held_fit @ held_fit / max(held_fit.size - 2 - n_lost, 1))),
