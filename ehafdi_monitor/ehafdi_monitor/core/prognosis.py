@@ -77,6 +77,8 @@ class PrognosisConfig:
     samples: int = 2000                        # posterior samples for the crossing times
     model_averaging: bool = True               # predict from both models by their probability
     min_sigma_pct: float = 1e-3                # floor on a diagnosis's sigma
+    refit_fraction: float = 0.05               # regrid (refit) once the diagnoses accepted since the
+                                               # last fit reach this fraction of those fitted (0: every one)
     seed: int = 0
 
     def __post_init__(self):
@@ -97,6 +99,8 @@ class PrognosisConfig:
             problems.append("max_growth_over_span > 0, max_extrapolation > 0, samples >= 100")
         if self.horizon_h is not None and not self.horizon_h > 0:
             problems.append("horizon_h must be > 0 or None")
+        if not 0.0 <= self.refit_fraction < 1.0:
+            problems.append("refit_fraction must lie in [0, 1)")
         if problems:
             raise ValueError("PrognosisConfig: " + "; ".join(problems))
 
@@ -184,6 +188,7 @@ class _Posterior:
     r_hat: np.ndarray
     cov: np.ndarray                            # (rows, cols, 2, 2)
     p_linear: float
+    t_first: float = math.nan                  # the first diagnosis fitted
 
     @property
     def model(self) -> str:
@@ -208,6 +213,48 @@ class _Posterior:
             v = float((w * (var + mean ** 2)).sum()) - m * m
             out += [m, math.sqrt(max(v, 0.0))]
         return out
+
+    def at(self, t_ref: float) -> "_Posterior":
+        """The same posterior about another reference time. Each cell's trajectory is fixed by
+        (d, r, k), so the damage and rate at t_ref are linear in those at self.t_ref:
+        d' = d + r (exp(k dt) - 1) / k, r' = r exp(k dt); the cell weights stay."""
+        dt = float(t_ref) - self.t_ref
+        if dt == 0.0:
+            return self
+        phi = _basis(self.growth, np.array([dt]))[:, 0][:, None]          # (rows, 1)
+        grow = np.exp(np.clip(self.growth * dt, -700.0, 700.0))[:, None]
+        a = np.zeros(self.cov.shape)
+        a[..., 0, 0], a[..., 0, 1], a[..., 1, 1] = 1.0, phi, grow
+        cov = a @ self.cov @ np.swapaxes(a, -1, -2)
+        return _Posterior(t_ref=float(t_ref), span=self.span, growth=self.growth, scatter=self.scatter,
+                          weight=self.weight, d_hat=self.d_hat + phi * self.r_hat, r_hat=grow * self.r_hat,
+                          cov=cov, p_linear=self.p_linear, t_first=self.t_first)
+
+    def with_diagnosis(self, t_h: float, y: float, s: float) -> "_Posterior":
+        """The posterior after one more diagnosis, on this fit's grid: in each cell the Gaussian
+        of (d, r) takes it as a Kalman update does, and the cell's weight is multiplied by the
+        diagnosis's predictive density there. Exact given the grid; the grid itself (k over
+        the span, the scatter over the median sigma) is renewed at the next fit."""
+        phi = _basis(self.growth, np.array([float(t_h) - self.t_ref]))[:, 0][:, None]   # (rows, 1)
+        c = self.cov
+        ch0 = c[..., 0, 0] + phi * c[..., 0, 1]                  # C h, h = (1, phi)
+        ch1 = c[..., 1, 0] + phi * c[..., 1, 1]
+        variance = ch0 + phi * ch1 + s * s + self.scatter[None, :] ** 2
+        error = y - (self.d_hat + phi * self.r_hat)
+        g0, g1 = ch0 / variance, ch1 / variance
+        cov = c.copy()
+        cov[..., 0, 0] -= g0 * ch0
+        cov[..., 0, 1] -= g0 * ch1
+        cov[..., 1, 0] -= g1 * ch0
+        cov[..., 1, 1] -= g1 * ch1
+        with np.errstate(divide="ignore"):
+            log_weight = np.log(self.weight) - 0.5 * (error * error / variance + np.log(variance))
+        weight = np.exp(log_weight - log_weight.max())
+        weight /= weight.sum()
+        return _Posterior(t_ref=self.t_ref, span=max(self.span, float(t_h) - self.t_first), growth=self.growth,
+                          scatter=self.scatter, weight=weight, d_hat=self.d_hat + g0 * error,
+                          r_hat=self.r_hat + g1 * error, cov=cov, p_linear=float(weight[0].sum()),
+                          t_first=self.t_first)
 
     def sample(self, n: int, rng: np.random.Generator, averaging: bool):
         """(d, r, k, s_x) samples: a cell by its weight, then (d, r) from its Gaussian."""
@@ -294,7 +341,8 @@ def fit_segment(t_h, damage_pct, sigma_pct, t_ref: float, config: PrognosisConfi
         weight = _single_point_proof(weight, log_post, t, y, s, t_ref, tau, growth, scatter, d_hat + y0,
                                      r_hat, config)
     return _Posterior(t_ref=float(t_ref), span=span, growth=growth, scatter=scatter, weight=weight,
-                      d_hat=d_hat + y0, r_hat=r_hat, cov=cov, p_linear=float(weight[0].sum()))
+                      d_hat=d_hat + y0, r_hat=r_hat, cov=cov, p_linear=float(weight[0].sum()),
+                      t_first=float(t.min()))
 
 
 def _single_point_proof(weight, log_post, t, y, s, t_ref, tau, growth, scatter, d_hat, r_hat, config):
@@ -353,6 +401,7 @@ class FaultPrognoser:
         self.segment = -1
         self.updates = 0
         self.ignored = 0
+        self.fits = 0                          # grid fits made (refits), for the cost
         self.last_t_h: float | None = None
         self._start_segment(math.nan, SEGMENT_START)
 
@@ -369,6 +418,9 @@ class FaultPrognoser:
         self.outliers = 0
         self._posterior: _Posterior | None = None
         self._gate = None
+        self._since_fit = 0                    # diagnoses accepted since the last fit
+        self._fit_seed: list = []
+        self._forecast: _Forecast | None = None
 
     def reset(self, t_h: float = math.nan, reason: str = SEGMENT_START) -> None:
         """Forget the current segment (for example after a known repair)."""
@@ -378,18 +430,24 @@ class FaultPrognoser:
     def diagnoses_used(self) -> int:
         return len(self._t)
 
-    def _rng(self, salt: int) -> np.random.Generator:
-        # seeded by the window's content, so a replay from the history gives the same answers
+    def _seed(self, salt: int) -> list:
+        # from the window's content, so a replay from the history gives the same answers
         def micro(t):
             return int(round(abs(t) * 1e6)) % 2 ** 32 if math.isfinite(t) else 0
         last = self._t[-1] if self._t else math.nan
-        return np.random.default_rng([self.config.seed, salt, len(self._t), micro(last),
-                                      micro(self.segment_start_h)])
+        return [self.config.seed, salt, len(self._t), micro(last), micro(self.segment_start_h)]
+
+    def _rng(self, salt: int) -> np.random.Generator:
+        return np.random.default_rng(self._seed(salt))
 
     def _refit(self) -> None:
         t = np.fromiter(self._t, float)
         self._posterior = None
         self._gate = None
+        self._forecast = None
+        self._since_fit = 0
+        self._fit_seed = self._seed(3)
+        self.fits += 1
         if t.size >= 2 and t.max() > t.min():
             self._posterior = fit_segment(t, np.fromiter(self._y, float), np.fromiter(self._s, float),
                                           t_ref=float(t[-1]), config=self.config)
@@ -450,8 +508,15 @@ class FaultPrognoser:
         self._t.append(t_h)
         self._y.append(y)
         self._s.append(s)
-        self._refit()
-        self._recheck()
+        self._since_fit += 1
+        # A few new diagnoses among hundreds barely move the grid the fit chose: until they are
+        # a fraction of those fitted, each is taken into the last fit's grid exactly
+        # (_Posterior.with_diagnosis), and the gate keeps the last fit's samples.
+        if self._posterior is None or self._since_fit >= self.config.refit_fraction * len(self._t):
+            self._refit()
+            self._recheck()
+        else:
+            self._posterior = self._posterior.with_diagnosis(t_h, y, s)
         return ACCEPTED
 
     def _recheck(self) -> None:
@@ -511,9 +576,6 @@ class FaultPrognoser:
         last = self._t[-1] if n else (self.last_t_h if self.last_t_h is not None else math.nan)
         now = float(last if now_h is None else now_h)
         p = self._posterior
-        if p is not None and now != p.t_ref:
-            p = fit_segment(np.fromiter(self._t, float), np.fromiter(self._y, float),
-                            np.fromiter(self._s, float), t_ref=now, config=cfg)
         base = dict(fault=self.fault, t_h=now, diagnoses_used=n, outliers=self.outliers,
                     segment=self.segment, segment_start_h=self.segment_start_h,
                     segment_reason=self.segment_reason, end_of_life_pct=cfg.end_of_life_pct)
@@ -527,12 +589,10 @@ class FaultPrognoser:
                                   rate_pct_per_h=math.nan, rate_sigma_pct_per_h=math.nan, model=NO_MODEL,
                                   model_probability=math.nan, growth_per_h=math.nan,
                                   extra_scatter_pct=math.nan, thresholds=thresholds, **base)
-        damage, damage_sigma, rate, rate_sigma = p.moments(cfg.model_averaging)
+        damage, damage_sigma, rate, rate_sigma = p.at(now).moments(cfg.model_averaging)
         w = p.cells(cfg.model_averaging)
-        d, r, k, _ = p.sample(cfg.samples, self._rng(3), cfg.model_averaging)
-        p_growth = float(np.mean(r > 0))
-        thresholds = tuple(self._threshold(h, d, r, k, now, damage, p, n, p_growth)
-                           for h in cfg.all_thresholds_pct)
+        forecast = self._forecast_of(p)
+        thresholds = tuple(self._threshold(h, forecast, now, damage, n) for h in cfg.all_thresholds_pct)
         model = p.model
         return FaultPrognosis(
             damage_pct=damage, damage_sigma_pct=damage_sigma, rate_pct_per_h=rate,
@@ -541,8 +601,22 @@ class FaultPrognoser:
             growth_per_h=float((w.sum(1) * p.growth).sum()),
             extra_scatter_pct=float((w.sum(0) * p.scatter).sum()), thresholds=thresholds, **base)
 
-    def _threshold(self, h, d, r, k, now, damage, p, n, p_growth) -> ThresholdPrediction:
+    def _forecast_of(self, p: _Posterior) -> "_Forecast":
+        """The crossing quantiles of the fit p, drawn once per fit (its trajectories do not change
+        until the next fit)."""
+        if self._forecast is None or self._forecast.posterior is not p:
+            cfg = self.config
+            d, r, k, _ = p.sample(cfg.samples, np.random.default_rng(self._fit_seed), cfg.model_averaging)
+            crossings = {}
+            for h in cfg.all_thresholds_pct:
+                tau = np.sort(crossing_times(h, d, r, k))
+                crossings[h] = tuple(float(tau[min(int(q * tau.size), tau.size - 1)]) for q in (0.05, 0.5, 0.95))
+            self._forecast = _Forecast(p, float(np.mean(r > 0)), crossings)
+        return self._forecast
+
+    def _threshold(self, h, forecast: "_Forecast", now, damage, n) -> ThresholdPrediction:
         cfg = self.config
+        p = forecast.posterior
         reached = bool(damage >= h)
 
         def nothing(reason):
@@ -550,10 +624,9 @@ class FaultPrognoser:
 
         if n < cfg.min_diagnoses:
             return nothing(f"too few diagnoses ({n} < {cfg.min_diagnoses})")
-        if p_growth < 1.0 - cfg.significance:
-            return nothing(f"no significant growth (P(rate > 0) = {p_growth:.2f})")
-        tau = np.sort(crossing_times(h, d, r, k))
-        q05, q50, q95 = (tau[min(int(q * tau.size), tau.size - 1)] for q in (0.05, 0.5, 0.95))
+        if forecast.p_growth < 1.0 - cfg.significance:
+            return nothing(f"no significant growth (P(rate > 0) = {forecast.p_growth:.2f})")
+        q05, q50, q95 = forecast.crossings[h]
         if not (math.isfinite(q05) and math.isfinite(q95)):
             return nothing("crossing not bounded within the model")
         limit = cfg.max_extrapolation * p.span
@@ -564,6 +637,13 @@ class FaultPrognoser:
             return nothing(f"beyond the horizon ({lead:.3g} h ahead > {limit:.3g} h)")
         t0 = p.t_ref
         return ThresholdPrediction(h, float(t0 + q50), float(t0 + q05), float(t0 + q95), reached)
+
+
+@dataclass(frozen=True)
+class _Forecast:
+    posterior: _Posterior
+    p_growth: float                            # P(rate > 0)
+    crossings: dict                            # threshold -> (q05, q50, q95) h after posterior.t_ref
 
 
 def _agree(suspects, gate) -> bool:

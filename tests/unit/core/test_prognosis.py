@@ -227,3 +227,59 @@ def test_crossing_times_and_fit_segment():
     assert tau[3] == pytest.approx(-10.0)
     with pytest.raises(ValueError):
         fit_segment([1.0], [1.0], [0.1], 1.0, PrognosisConfig())
+
+
+def test_a_fit_moved_to_another_reference_time_is_the_fit_made_there():
+    # Linear only (fewer diagnoses than the exponential model needs): re-referencing is exact.
+    t, y, s, _ = linear_run(3, n=6)
+    config = PrognosisConfig()
+    moved = fit_segment(t, y, s, t_ref=float(t[-1]), config=config).at(float(t[-1]) + 50.0)
+    refit = fit_segment(t, y, s, t_ref=float(t[-1]) + 50.0, config=config)
+    assert moved.t_ref == refit.t_ref
+    np.testing.assert_allclose(moved.moments(True), refit.moments(True), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(moved.cov, refit.cov, rtol=1e-9, atol=1e-15)
+
+
+def test_an_exponential_fit_moved_forward_follows_its_own_trajectories():
+    t, y, s, _ = exponential_run(4)
+    p = fit_segment(t, y, s, t_ref=float(t[-1]), config=PrognosisConfig())
+    d, r, k, _ = p.sample(20000, np.random.default_rng(0), averaging=True)
+    dt = 30.0
+    ahead = d + r * np.where(k == 0, dt, np.expm1(k * dt) / np.where(k == 0, 1.0, k))
+    damage, damage_sigma, *_ = p.at(float(t[-1]) + dt).moments(True)
+    assert damage == pytest.approx(float(np.mean(ahead)), abs=4 * float(np.std(ahead)) / math.sqrt(ahead.size))
+    assert damage_sigma == pytest.approx(float(np.std(ahead)), rel=0.03)
+
+
+def run_prognoser(config, t, y, s):
+    prognoser = FaultPrognoser(config=config)
+    predictions = []
+    for row in zip(t, y, s):
+        prognoser.update(*row)
+        predictions.append(prognoser.prognosis())
+    return predictions, prognoser.fits
+
+
+@pytest.mark.parametrize("run", [lambda: linear_run(5, n=420, life_h=1000.0, until=0.8),
+                                 lambda: exponential_run(6, n=420, until=0.8)], ids=["linear", "exponential"])
+def test_a_long_history_updated_between_refits_predicts_as_refitting_it_every_time(run):
+    t, y, s, _ = run()
+    every, every_fits = run_prognoser(PrognosisConfig(refit_fraction=0.0), t, y, s)
+    cadenced, cadenced_fits = run_prognoser(PrognosisConfig(refit_fraction=0.05), t, y, s)
+    assert every_fits >= len(t) and cadenced_fits < 0.25 * every_fits
+    pairs = list(zip(every[20:], cadenced[20:]))
+    predicted = [(a.end_of_life.time_h is not None, b.end_of_life.time_h is not None) for a, b in pairs]
+    assert np.mean([x == y for x, y in predicted]) >= 0.97   # the two predict at the same diagnoses
+    both = [pair for pair, (x, y) in zip(pairs, predicted) if x and y]
+    assert len(both) >= 200
+    for a, b in both:
+        eol_a, eol_b = a.end_of_life, b.end_of_life
+        assert abs(eol_a.time_h - eol_b.time_h) < 0.25 * (eol_a.high_h - eol_a.low_h)
+        assert abs(a.damage_pct - b.damage_pct) < 0.5 * a.damage_sigma_pct
+    # the damage now follows the newest diagnosis time, refit or not
+    assert cadenced[-1].t_h == t[-1]
+
+
+def test_refit_fraction_is_checked():
+    with pytest.raises(ValueError, match="refit_fraction"):
+        PrognosisConfig(refit_fraction=1.0)
