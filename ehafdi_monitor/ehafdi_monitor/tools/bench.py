@@ -28,6 +28,9 @@ FLEET_CASES = ((0.0, 0.0), (7.0, 0.0), (0.0, 12.0), (17.0, 0.0), (2.0, 7.0), (12
 FLEET_NOISE_M = (10e-6, 1e-6)
 FLEET_ROLES = ("simulator", "feature", "monitor", "summary")
 LATENCY_TARGET_MS = 20.0
+# Diagnoses in each actuator's history before a fleet run: the prognoser's full window (400) and
+# then some, as after hours of service, so the run measures its steady state, not its first minute.
+PRELOADED_DIAGNOSES = 480
 # The share of a core (and of the machine) a real-time fleet may plan to use: the rest is headroom,
 # so a window rarely waits for a core, and room for the system.
 PLANNED_UTILISATION = 0.8
@@ -195,6 +198,52 @@ def fleet_document(actuators: int, block_s: float, step_test_period_s: float = 0
                           for k, (c, g) in enumerate(cases)}}
 
 
+def _case_sigmas(cases) -> tuple[dict, str]:
+    """(clogging, gain loss) % -> the sigmas % a diagnosis of that case states, from one window
+    each; and the model's id."""
+    from ..core.diagnosis import Diagnoser, WindowTraces
+    from ..core.windowing import features_of_window
+    from .offline import simulated_windows
+
+    diagnoser = Diagnoser.from_file()
+    clogging, gain_loss = (np.array([c[k] for c in cases]) / 100.0 for k in (0, 1))
+    sigmas = {}
+    for case, (_, window) in zip(cases, simulated_windows(clogging, gain_loss, noise_jack_m=FLEET_NOISE_M[0],
+                                                          noise_spool_m=FLEET_NOISE_M[1], seed=np.arange(len(cases)))):
+        diagnosis = diagnoser.diagnose(features_of_window(window), WindowTraces.of_window(window))
+        sigmas[case] = (diagnosis.clogging.sigma_pct, diagnosis.gain_loss.sigma_pct)
+    return sigmas, diagnoser.model_id
+
+
+def preload_histories(document: dict, directory: str, rows: int = PRELOADED_DIAGNOSES, seed: int = 0) -> None:
+    """Give each actuator of a fleet document a history of `rows` diagnoses of its own faults, one
+    per step-test period up to now, as its monitor would have stored them."""
+    from ..core.history import FaultRecord, HistoryRow, HistoryStore
+
+    cases = {name: (a["simulator_node"]["clogging_pct"], a["simulator_node"]["gain_loss_pct"])
+             for name, a in document["actuators"].items()}
+    sigmas, model_id = _case_sigmas(sorted(set(cases.values())))
+    period_s = document["defaults"]["simulator_node"]["step_test_period_s"]
+    rng = np.random.default_rng(seed)
+    now = time.time()
+    for name, case in cases.items():
+        times = now - period_s * np.arange(rows, 0, -1)
+        start_h = times[0] / 3600.0
+        magnitudes = {f: np.maximum(case[k] + sigmas[case][k] * rng.standard_normal(rows), 0.0)
+                      for k, f in enumerate(("clogging", "gain_loss"))}
+        store = HistoryStore.for_actuator(name, directory)
+        try:
+            for i, t in enumerate(times):
+                store.append(HistoryRow(
+                    wall_time_s=float(t), sim_time_s=float(t), window_index=i, model_id=model_id,
+                    verdict="diagnosed",
+                    faults={f: FaultRecord(float(magnitudes[f][i]), float(sigmas[case][k]),
+                                           level_from_pct(float(magnitudes[f][i])), "diagnosed", "accepted", start_h)
+                            for k, f in enumerate(("clogging", "gain_loss"))}))
+        finally:
+            store.close()
+
+
 def _process_cpu_s(pid: int) -> float:
     """User + system CPU seconds of a process so far, from /proc (its threads included)."""
     with open(f"/proc/{pid}/stat") as f:
@@ -244,6 +293,7 @@ def _fleet_run(document: dict, groups: tuple[str, ...], seconds: float, executor
     with open(fleet_file, "w") as f:
         yaml.safe_dump(document, f)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_HOME=folder)   # the histories go with the folder
+    preload_histories(document, os.path.join(folder, "ehafdi"))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     procs = {}
     closed, published, invalid, wrong, simulator_values = {}, {}, {}, [], {}
