@@ -258,17 +258,31 @@ class _Posterior:
 
     def sample(self, n: int, rng: np.random.Generator, averaging: bool):
         """(d, r, k, s_x) samples: a cell by its weight, then (d, r) from its Gaussian."""
-        w = self.cells(averaging).ravel()
-        idx = rng.choice(w.size, size=n, p=w)
+        return self.sample_with(draws(n, rng), averaging)
+
+    def sample_with(self, draws, averaging: bool):
+        """sample() from given random draws (see draws()): the same draws give samples that move
+        smoothly with the posterior."""
+        u, z1, z2 = draws
+        n = u.size
+        cdf = np.cumsum(self.cells(averaging).ravel())
+        # sorted uniforms: the samples in each cell are the uniforms below its cdf
+        counts = np.diff(np.searchsorted(u, cdf * (1.0 / cdf[-1]), side="right"), prepend=0)
+        counts[-1] += n - counts.sum()                 # rounding of the last cdf value
+        idx = np.repeat(np.arange(cdf.size), counts)
         rows, cols = np.unravel_index(idx, self.weight.shape)
         c = self.cov[rows, cols]
         l11 = np.sqrt(np.maximum(c[:, 0, 0], 0.0))
         l21 = np.divide(c[:, 0, 1], l11, out=np.zeros(n), where=l11 > 0)
         l22 = np.sqrt(np.maximum(c[:, 1, 1] - l21 ** 2, 0.0))
-        z1, z2 = rng.standard_normal(n), rng.standard_normal(n)
         d = self.d_hat[rows, cols] + l11 * z1
         r = self.r_hat[rows, cols] + l21 * z1 + l22 * z2
         return d, r, self.growth[rows], self.scatter[cols]
+
+
+def draws(n: int, rng: np.random.Generator) -> tuple:
+    """The random numbers of n posterior samples: sorted uniforms (the cell), two normals."""
+    return np.sort(rng.random(n)), rng.standard_normal(n), rng.standard_normal(n)
 
 
 def _basis(k: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -420,6 +434,7 @@ class FaultPrognoser:
         self._gate = None
         self._since_fit = 0                    # diagnoses accepted since the last fit
         self._fit_seed: list = []
+        self._fit_draws = None                 # the forecast's random numbers, per fit
         self._forecast: _Forecast | None = None
 
     def reset(self, t_h: float = math.nan, reason: str = SEGMENT_START) -> None:
@@ -447,6 +462,7 @@ class FaultPrognoser:
         self._forecast = None
         self._since_fit = 0
         self._fit_seed = self._seed(3)
+        self._fit_draws = None
         self.fits += 1
         if t.size >= 2 and t.max() > t.min():
             self._posterior = fit_segment(t, np.fromiter(self._y, float), np.fromiter(self._s, float),
@@ -606,7 +622,9 @@ class FaultPrognoser:
         until the next fit)."""
         if self._forecast is None or self._forecast.posterior is not p:
             cfg = self.config
-            d, r, k, _ = p.sample(cfg.samples, np.random.default_rng(self._fit_seed), cfg.model_averaging)
+            if self._fit_draws is None:   # drawn once per fit, seeded as it was fitted
+                self._fit_draws = draws(cfg.samples, np.random.default_rng(self._fit_seed))
+            d, r, k, _ = p.sample_with(self._fit_draws, cfg.model_averaging)
             crossings = {}
             for h in cfg.all_thresholds_pct:
                 tau = np.sort(crossing_times(h, d, r, k))
