@@ -251,6 +251,13 @@ class _Posterior:
             log_weight = np.log(self.weight) - 0.5 * (error * error / variance + np.log(variance))
         weight = np.exp(log_weight - log_weight.max())
         weight /= weight.sum()
+        # One diagnosis must not switch the model (fit_segment's single-point rule): until the
+        # next fit, the exponential model keeps at most the probability it had without this one.
+        p_exp_before = 1.0 - self.p_linear
+        if 0.0 < p_exp_before < 1.0 and weight[1:].sum() > p_exp_before:
+            for rows, mass in ((slice(0, 1), 1.0 - p_exp_before), (slice(1, None), p_exp_before)):
+                shape = np.exp(log_weight[rows] - log_weight[rows].max())   # both models had mass
+                weight[rows] = mass * shape / shape.sum()
         return _Posterior(t_ref=self.t_ref, span=max(self.span, float(t_h) - self.t_first), growth=self.growth,
                           scatter=self.scatter, weight=weight, d_hat=self.d_hat + g0 * error,
                           r_hat=self.r_hat + g1 * error, cov=cov, p_linear=float(weight[0].sum()),

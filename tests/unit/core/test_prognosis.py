@@ -269,13 +269,15 @@ def test_a_long_history_updated_between_refits_predicts_as_refitting_it_every_ti
     assert every_fits >= len(t) and cadenced_fits < 0.25 * every_fits
     pairs = list(zip(every[20:], cadenced[20:]))
     predicted = [(a.end_of_life.time_h is not None, b.end_of_life.time_h is not None) for a, b in pairs]
-    assert np.mean([x == y for x, y in predicted]) >= 0.97   # the two predict at the same diagnoses
+    assert np.mean([x == y for x, y in predicted]) >= 0.95   # the two predict at the same diagnoses
     both = [pair for pair, (x, y) in zip(pairs, predicted) if x and y]
     assert len(both) >= 200
-    for a, b in both:
-        eol_a, eol_b = a.end_of_life, b.end_of_life
-        assert abs(eol_a.time_h - eol_b.time_h) < 0.25 * (eol_a.high_h - eol_a.low_h)
-        assert abs(a.damage_pct - b.damage_pct) < 0.5 * a.damage_sigma_pct
+    # it trails by at most 5 % of the diagnoses (and holds the exponential model back for as long)
+    eol = np.array([abs(a.end_of_life.time_h - b.end_of_life.time_h) / (a.end_of_life.high_h - a.end_of_life.low_h)
+                    for a, b in both])
+    damage = np.array([abs(a.damage_pct - b.damage_pct) / a.damage_sigma_pct for a, b in pairs])
+    assert np.percentile(eol, 95) < 0.1 and eol.max() < 0.5          # of the 5-95 % interval
+    assert np.percentile(damage, 95) < 0.5 and damage.max() < 1.5    # of the damage's sigma
     # the damage now follows the newest diagnosis time, refit or not
     assert cadenced[-1].t_h == t[-1]
 
@@ -283,3 +285,21 @@ def test_a_long_history_updated_between_refits_predicts_as_refitting_it_every_ti
 def test_refit_fraction_is_checked():
     with pytest.raises(ValueError, match="refit_fraction"):
         PrognosisConfig(refit_fraction=1.0)
+
+
+def test_one_high_diagnosis_between_fits_does_not_switch_the_model():
+    t, y, s, _ = linear_run(8, n=300, life_h=1000.0, until=0.7)
+    prognoser = FaultPrognoser(config=PrognosisConfig())
+    prognoser.extend(t, y, s)
+    before = prognoser.prognosis()
+    assert before.model == LINEAR
+    t_next = float(t[-1]) + float(np.median(np.diff(t)))
+    expected = before.damage_pct + before.rate_pct_per_h * (t_next - t[-1])
+    fits = prognoser.fits
+    assert prognoser.update(t_next, expected + 4.5 * SIGMA, SIGMA) == ACCEPTED   # below the gate
+    after = prognoser.prognosis()
+    assert prognoser.fits == fits                                # taken in between fits
+    assert after.model == LINEAR
+    assert after.model_probability >= before.model_probability - 1e-12
+    life = before.end_of_life.time_h - t[0]
+    assert abs(after.end_of_life.time_h - before.end_of_life.time_h) <= 0.05 * life
