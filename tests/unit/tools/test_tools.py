@@ -48,3 +48,19 @@ def test_bench_simulation_section_reports_ratios():
     figures = bench.bench_simulation(batch_size=200, real_time_s=0.2)
     assert figures["one_actuator_real_time_factor"] > 1
     assert figures["batch_speedup_vs_baseline"] > 1
+
+
+def test_bench_fleet_histories_resume_as_a_monitor_in_service(tmp_path):
+    from ehafdi_monitor.core.tracking import HealthTracker
+
+    document = bench.fleet_document(3, 0.05)
+    bench.preload_histories(document, tmp_path, rows=450)
+    for name, actuator in document["actuators"].items():
+        tracker = HealthTracker.for_actuator(name, tmp_path)
+        assert tracker.resumed == 450
+        prognosis = tracker.prognoser.prognosis()
+        for fault in ("clogging", "gain_loss"):
+            p = prognosis[fault]
+            assert p.diagnoses_used == tracker.config.window     # a full window, no outliers, one segment
+            assert p.segment == 0 and p.outliers == 0
+            assert abs(p.damage_pct - actuator["simulator_node"][f"{fault}_pct"]) < 5 * p.damage_sigma_pct + 0.01
