@@ -24,6 +24,9 @@ Pure (no rclpy): the monitor node and the offline tools feed the same objects. M
   their noise are a real level change (below: maintenance); a new segment starts from them.
   4 x shift_confirm consecutive suspects start one in any case, so the prognoser never stays
   blind.
+- Cost: the grid is refit once the diagnoses since the last fit reach refit_fraction of those
+  fitted; each one in between is taken into the last fit exactly (a Kalman step per cell, the
+  cell weighted by its predictive density), and a fit moves exactly to any reference time.
 - Time to threshold: posterior samples of (d, r, k) give crossing times; reported as median
   and 5-95 % interval only when the rate is significantly positive and the crossing lies
   within the horizon, else "not predicted" with the reason.
@@ -267,10 +270,10 @@ class _Posterior:
         """(d, r, k, s_x) samples: a cell by its weight, then (d, r) from its Gaussian."""
         return self.sample_with(draws(n, rng), averaging)
 
-    def sample_with(self, draws, averaging: bool):
-        """sample() from given random draws (see draws()): the same draws give samples that move
-        smoothly with the posterior."""
-        u, z1, z2 = draws
+    def sample_with(self, random, averaging: bool):
+        """sample() from given random numbers (from draws()): the same numbers give samples that
+        move smoothly with the posterior."""
+        u, z1, z2 = random
         n = u.size
         cdf = np.cumsum(self.cells(averaging).ravel())
         # sorted uniforms: the samples in each cell are the uniforms below its cdf
@@ -625,8 +628,7 @@ class FaultPrognoser:
             extra_scatter_pct=float((w.sum(0) * p.scatter).sum()), thresholds=thresholds, **base)
 
     def _forecast_of(self, p: _Posterior) -> "_Forecast":
-        """The crossing quantiles of the fit p, drawn once per fit (its trajectories do not change
-        until the next fit)."""
+        """The crossing quantiles of the posterior p, from random numbers drawn once per fit."""
         if self._forecast is None or self._forecast.posterior is not p:
             cfg = self.config
             if self._fit_draws is None:   # drawn once per fit, seeded as it was fitted

@@ -15,7 +15,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ehafdi_common.cli import ArgumentParser, non_negative_int, positive_float, positive_int
-from ehafdi_monitor.core.cascade import level_from_pct
+from ehafdi_monitor.core.cascade import FAULTS, level_from_pct
 from ehafdi_sim.core import model
 from ehafdi_sim.core.parameters import EhaParameters, faulted_gains
 from ehafdi_sim.core.step_test import STEP_M, WINDOW_S, Actuator, simulate_step_tests
@@ -230,7 +230,7 @@ def preload_histories(document: dict, directory: str, rows: int = PRELOADED_DIAG
         times = now - period_s * np.arange(rows, 0, -1)
         start_h = times[0] / 3600.0
         magnitudes = {f: np.maximum(case[k] + sigmas[case][k] * rng.standard_normal(rows), 0.0)
-                      for k, f in enumerate(("clogging", "gain_loss"))}
+                      for k, f in enumerate(FAULTS)}
         store = HistoryStore.for_actuator(name, directory)
         try:
             for i, t in enumerate(times):
@@ -239,7 +239,7 @@ def preload_histories(document: dict, directory: str, rows: int = PRELOADED_DIAG
                     verdict="diagnosed",
                     faults={f: FaultRecord(float(magnitudes[f][i]), float(sigmas[case][k]),
                                            level_from_pct(float(magnitudes[f][i])), "diagnosed", "accepted", start_h)
-                            for k, f in enumerate(("clogging", "gain_loss"))}))
+                            for k, f in enumerate(FAULTS)}))
         finally:
             store.close()
 
@@ -284,6 +284,8 @@ def _fleet_run(document: dict, groups: tuple[str, ...], seconds: float, executor
     from ehafdi_common.contract import FEATURES, FEATURES_QOS, HEALTH, HEALTH_QOS
     from ehafdi_msgs.msg import Health, StepFeatures
 
+    from ..core.history import default_history_dir
+
     names = list(document["actuators"])
     expected = {name: tuple(level_from_pct(v) for v in (a["simulator_node"]["clogging_pct"],
                                                       a["simulator_node"]["gain_loss_pct"]))
@@ -293,7 +295,7 @@ def _fleet_run(document: dict, groups: tuple[str, ...], seconds: float, executor
     with open(fleet_file, "w") as f:
         yaml.safe_dump(document, f)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_HOME=folder)   # the histories go with the folder
-    preload_histories(document, os.path.join(folder, "ehafdi"))
+    preload_histories(document, default_history_dir(env))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     procs = {}
     closed, published, invalid, wrong, simulator_values = {}, {}, {}, [], {}
