@@ -71,7 +71,7 @@ def bench_simulation(batch_size: int = 2000, real_time_s: float = 2.0) -> dict:
     command = np.full((1, baseline_samples), STEP_M)
     empty = np.zeros((1, 0))
     steps = model.steps_per_sample(params, 10_000.0)
-    elapsed = _best_of(1, lambda: model._integrate.py_func(state, *gains, model._constants(params), command,
+    elapsed = _best_of(1, lambda: model.interpreted_kernel()(state, *gains, model._constants(params), command,
                                                            empty, empty, steps, *outputs, model.ANALOG,
                                                            np.ones(1), np.zeros(1), np.empty((1, baseline_samples))))
     baseline_step_s = elapsed / (baseline_samples * steps)

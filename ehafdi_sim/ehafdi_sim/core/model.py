@@ -48,6 +48,122 @@ def _sign(x):
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
+@numba.njit(cache=True, inline="always")
+def _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, x_com, n_i, gm_i, pfm_i, spool_gain, spool_stiff, constants):
+    """One time step of one actuator (eha_model.md §6.2); returns the new state and V_S.
+    constants: _derived() of its row."""
+    (gsa, cor_max, dt_over_jf, k_fe, k_fb, c_f, dt, x_fm, k_ff, c_s, a_s, inv_a_s, x_sm, gp2_den, f_r0,
+     k_r, a_j, dp, f_sj, f_dj, cm, inv_lin, inv_sat, inv_b0, x_jm) = constants
+    tiny = 1e-200   # flush decaying states before they turn subnormal: subnormal arithmetic is ~100x slower
+    # 1. servo-amplifier and torque motor
+    cor = gsa * (x_com - fb) + n_i
+    cor = min(max(cor, -cor_max), cor_max)
+    t_m = gm_i * cor
+    # 2. armature/flapper, semi-implicit Euler, inelastic nozzle stops
+    v_f += dt_over_jf * (t_m - k_fe * x_f - k_fb * x_s - c_f * v_f)
+    if abs(v_f) < tiny:
+        v_f = 0.0
+    x_f += dt * v_f
+    if abs(x_f) < tiny:
+        x_f = 0.0
+    if x_f > x_fm:
+        x_f = x_fm
+        v_f = min(v_f, 0.0)
+    elif x_f < -x_fm:
+        x_f = -x_fm
+        v_f = max(v_f, 0.0)
+    # 3. pilot stage and massless spool (2.8), pilot pressure limit (2.9), spool stops
+    v_s = spool_gain * (x_f - spool_stiff * x_s)
+    if abs(v_s) < tiny:
+        v_s = 0.0
+    p_f = (k_ff * x_s + c_s * v_s) * inv_a_s
+    if abs(p_f) > pfm_i:
+        v_s = (_sign(p_f) * pfm_i * a_s - k_ff * x_s) / c_s
+    x_s += dt * v_s
+    if x_s > x_sm:
+        x_s = x_sm
+        v_s = min(v_s, 0.0)
+    elif x_s < -x_sm:
+        x_s = -x_sm
+        v_s = max(v_s, 0.0)
+    # 4. valve block (2.11-2.12) and jack with four-case dry friction (§2.6)
+    a0 = gp2_den * x_s
+    f_r = f_r0 + k_r * x_j
+    move = True
+    d = 0.0
+    if stuck:
+        f0 = a_j * min(max(a0, -dp), dp) - f_r
+        if abs(f0) <= f_sj:
+            move = False          # case 1: friction balances every other force
+        else:
+            d = _sign(f0)         # case 2: breakaway
+    else:
+        d = _sign(v_j)            # case 3: keeps moving
+    if move:
+        f_f = d * f_dj
+        # implicit Euler on the monotone piecewise-linear force: exact on each branch
+        v = (v_j + cm * (a_j * a0 - f_r - f_f)) * inv_lin
+        v_hi = (v_j + cm * (a_j * dp - f_r - f_f)) * inv_sat
+        v_lo = (v_j + cm * (-a_j * dp - f_r - f_f)) * inv_sat
+        if v_hi <= (a0 - dp) * inv_b0:
+            v = v_hi
+        elif v_lo >= (a0 + dp) * inv_b0:
+            v = v_lo
+        if _sign(v) != d:
+            v = 0.0               # case 4: motion must stop; re-check statics next step
+        v_j = v
+    else:
+        v_j = 0.0
+    x_j += dt * v_j
+    if x_j > x_jm:
+        x_j = x_jm
+        v_j = min(v_j, 0.0)
+    elif x_j < -x_jm:
+        x_j = -x_jm
+        v_j = max(v_j, 0.0)
+    return x_f, v_f, x_s, v_s, x_j, v_j, v_j == 0.0
+
+
+@numba.njit(cache=True)
+def _derived(row):
+    """The step's constants from one row of _constants: the reciprocals and products out of the
+    step loop, where divisions would sit on its critical path."""
+    (gsa, cor_max, j_f, k_fe, k_fb, c_f, x_fm, a_s, c_s, k_ff, x_sm, gp2, gq2, c_l, dp, a_j, mass,
+     c_j, f_sj, f_dj, x_jm, f_r0, k_r, dt) = (row[0], row[1], row[2], row[3], row[4], row[5], row[6],
+                                              row[7], row[8], row[9], row[10], row[11], row[12], row[13],
+                                              row[14], row[15], row[16], row[17], row[18], row[19],
+                                              row[20], row[21], row[22], row[23])
+    den = 1.0 + gp2 * c_l / gq2
+    b0 = (gp2 / gq2) * a_j / den
+    cm = dt / mass
+    return (gsa, cor_max, dt / j_f, k_fe, k_fb, c_f, dt, x_fm, k_ff, c_s, a_s, 1.0 / a_s, x_sm, gp2 / den,
+            f_r0, k_r, a_j, dp, f_sj, f_dj, cm, 1.0 / (1.0 + cm * (a_j * b0 + c_j)), 1.0 / (1.0 + cm * c_j),
+            1.0 / b0, x_jm)
+
+
+@numba.njit(cache=True)
+def _spool_terms(row, gq1, gp1):
+    """The massless spool's speed gain and flow-force stiffness, V_S = gain (X_F - stiffness X_S),
+    for the pilot-stage gains of a case (scalars or one per case)."""
+    a_s, c_s, k_ff = row[7], row[8], row[9]
+    return gq1 / (a_s + gq1 * c_s / (gp1 * a_s)), k_ff / (gp1 * a_s)
+
+
+@numba.njit(cache=True)
+def _sample_input(i, k, x_j, command, jack_noise, current_noise, feedback_mode, a_fb, lsb):
+    """What the controller reads over sample k of case i: (command, jack noise term, held
+    feedback, current noise); see _integrate for the feedback modes."""
+    x_com = command[i, k]
+    n_j = jack_noise[i, k] if jack_noise.shape[1] == command.shape[1] else 0.0
+    if feedback_mode == REPLAY:
+        n_j -= x_j
+    held = a_fb * x_j + n_j
+    if feedback_mode == SAMPLED and lsb > 0.0:
+        held = lsb * np.rint(held / lsb)   # the mid-tread rounding of acquisition.quantise
+    n_i = current_noise[i, k] if current_noise.shape[1] == command.shape[1] else 0.0
+    return x_com, n_j, held, n_i
+
+
 @numba.njit(cache=True, parallel=True)
 def _integrate(state, gm, gq1, gp1, pfm, c, command, jack_noise, current_noise, steps_per_sample,
                out_jack, out_spool, out_spool_speed, feedback_mode, fb_gain, fb_lsb, out_feedback):
@@ -65,119 +181,65 @@ def _integrate(state, gm, gq1, gp1, pfm, c, command, jack_noise, current_noise, 
                 a = 0, q = 0 and n = y.
     out_feedback records the feedback at each sample start: what the transducer read.
     """
-    tiny = 1e-200   # flush decaying states before they turn subnormal: subnormal arithmetic is ~100x slower
     n_cases, n_samples = command.shape
-    noisy_jack = jack_noise.shape[1] == n_samples
-    noisy_current = current_noise.shape[1] == n_samples
     per_case = c.shape[0] > 1
     for i in numba.prange(n_cases):
         row = c[i] if per_case else c[0]
-        (gsa, cor_max, j_f, k_fe, k_fb, c_f, x_fm, a_s, c_s, k_ff, x_sm, gp2, gq2, c_l, dp, a_j, mass,
-         c_j, f_sj, f_dj, x_jm, f_r0, k_r, dt) = (row[0], row[1], row[2], row[3], row[4], row[5], row[6],
-                                                  row[7], row[8], row[9], row[10], row[11], row[12], row[13],
-                                                  row[14], row[15], row[16], row[17], row[18], row[19],
-                                                  row[20], row[21], row[22], row[23])
-        den = 1.0 + gp2 * c_l / gq2
-        b0 = (gp2 / gq2) * a_j / den
-        cm = dt / mass
-        dt_over_jf = dt / j_f
-        inv_lin = 1.0 / (1.0 + cm * (a_j * b0 + c_j))
-        inv_sat = 1.0 / (1.0 + cm * c_j)
+        constants = _derived(row)
         x_f, v_f, x_s, x_j, v_j = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4]
         stuck = state[i, 5] > 0.5
         v_s = 0.0
         a_fb = fb_gain[i] if feedback_mode != REPLAY else 1.0
         lsb = fb_lsb[i]
-        spool_gain = gq1[i] / (a_s + gq1[i] * c_s / (gp1[i] * a_s))
-        spool_stiff = k_ff / (gp1[i] * a_s)
-        # reciprocals and per-case gains out of the step loop: divisions sit on its critical path
-        inv_a_s = 1.0 / a_s
-        gp2_den = gp2 / den
-        inv_b0 = 1.0 / b0
+        spool_gain, spool_stiff = _spool_terms(row, gq1[i], gp1[i])
         gm_i, pfm_i = gm[i], pfm[i]
         for k in range(n_samples):
             out_jack[i, k] = x_j
             out_spool[i, k] = x_s
             out_spool_speed[i, k] = v_s
-            x_com = command[i, k]
-            n_j = jack_noise[i, k] if noisy_jack else 0.0
-            if feedback_mode == REPLAY:
-                n_j -= x_j
-            held = a_fb * x_j + n_j
-            if feedback_mode == SAMPLED and lsb > 0.0:
-                held = lsb * np.rint(held / lsb)   # the mid-tread rounding of acquisition.quantise
+            x_com, n_j, held, n_i = _sample_input(i, k, x_j, command, jack_noise, current_noise, feedback_mode,
+                                                  a_fb, lsb)
             out_feedback[i, k] = held
-            n_i = current_noise[i, k] if noisy_current else 0.0
             for _ in range(steps_per_sample):
-                # 1. servo-amplifier and torque motor
                 fb = held if feedback_mode == SAMPLED else a_fb * x_j + n_j
-                cor = gsa * (x_com - fb) + n_i
-                cor = min(max(cor, -cor_max), cor_max)
-                t_m = gm_i * cor
-                # 2. armature/flapper, semi-implicit Euler, inelastic nozzle stops
-                v_f += dt_over_jf * (t_m - k_fe * x_f - k_fb * x_s - c_f * v_f)
-                if abs(v_f) < tiny:
-                    v_f = 0.0
-                x_f += dt * v_f
-                if abs(x_f) < tiny:
-                    x_f = 0.0
-                if x_f > x_fm:
-                    x_f = x_fm
-                    v_f = min(v_f, 0.0)
-                elif x_f < -x_fm:
-                    x_f = -x_fm
-                    v_f = max(v_f, 0.0)
-                # 3. pilot stage and massless spool (2.8), pilot pressure limit (2.9), spool stops
-                v_s = spool_gain * (x_f - spool_stiff * x_s)
-                if abs(v_s) < tiny:
-                    v_s = 0.0
-                p_f = (k_ff * x_s + c_s * v_s) * inv_a_s
-                if abs(p_f) > pfm_i:
-                    v_s = (_sign(p_f) * pfm_i * a_s - k_ff * x_s) / c_s
-                x_s += dt * v_s
-                if x_s > x_sm:
-                    x_s = x_sm
-                    v_s = min(v_s, 0.0)
-                elif x_s < -x_sm:
-                    x_s = -x_sm
-                    v_s = max(v_s, 0.0)
-                # 4. valve block (2.11-2.12) and jack with four-case dry friction (§2.6)
-                a0 = gp2_den * x_s
-                f_r = f_r0 + k_r * x_j
-                move = True
-                if stuck:
-                    f0 = a_j * min(max(a0, -dp), dp) - f_r
-                    if abs(f0) <= f_sj:
-                        move = False          # case 1: friction balances every other force
-                    else:
-                        d = _sign(f0)         # case 2: breakaway
-                else:
-                    d = _sign(v_j)            # case 3: keeps moving
-                if move:
-                    f_f = d * f_dj
-                    # implicit Euler on the monotone piecewise-linear force: exact on each branch
-                    v = (v_j + cm * (a_j * a0 - f_r - f_f)) * inv_lin
-                    v_hi = (v_j + cm * (a_j * dp - f_r - f_f)) * inv_sat
-                    v_lo = (v_j + cm * (-a_j * dp - f_r - f_f)) * inv_sat
-                    if v_hi <= (a0 - dp) * inv_b0:
-                        v = v_hi
-                    elif v_lo >= (a0 + dp) * inv_b0:
-                        v = v_lo
-                    if _sign(v) != d:
-                        v = 0.0               # case 4: motion must stop; re-check statics next step
-                    v_j = v
-                else:
-                    v_j = 0.0
-                x_j += dt * v_j
-                if x_j > x_jm:
-                    x_j = x_jm
-                    v_j = min(v_j, 0.0)
-                elif x_j < -x_jm:
-                    x_j = -x_jm
-                    v_j = max(v_j, 0.0)
-                stuck = v_j == 0.0
+                x_f, v_f, x_s, v_s, x_j, v_j, stuck = _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, x_com, n_i, gm_i,
+                                                            pfm_i, spool_gain, spool_stiff, constants)
         state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4] = x_f, v_f, x_s, x_j, v_j
         state[i, 5] = 1.0 if stuck else 0.0
+
+
+@numba.njit(cache=True)
+def _integrate_lockstep(state, gm, gq1, gp1, pfm, c, command, jack_noise, current_noise, steps_per_sample,
+                        out_jack, out_spool, out_spool_speed, feedback_mode, fb_gain, fb_lsb, out_feedback):
+    """_integrate for a few cases that share one row of constants, all advanced together step by
+    step: each case's step is a long chain of dependent operations, and the processor overlaps
+    the chains of independent cases (a finite-difference Jacobian's trajectories). The same
+    operations per case as _integrate, so the same results to the bit."""
+    n_cases, n_samples = command.shape
+    constants = _derived(c[0])
+    x_f, v_f, x_s, x_j, v_j = (state[:, 0].copy(), state[:, 1].copy(), state[:, 2].copy(), state[:, 3].copy(),
+                               state[:, 4].copy())
+    stuck = state[:, 5] > 0.5
+    v_s = np.zeros(n_cases)
+    a_fb = fb_gain.copy() if feedback_mode != REPLAY else np.ones(n_cases)
+    spool_gain, spool_stiff = _spool_terms(c[0], gq1, gp1)
+    x_com, n_j, held, n_i = np.empty(n_cases), np.empty(n_cases), np.empty(n_cases), np.empty(n_cases)
+    for k in range(n_samples):
+        for i in range(n_cases):
+            out_jack[i, k] = x_j[i]
+            out_spool[i, k] = x_s[i]
+            out_spool_speed[i, k] = v_s[i]
+            x_com[i], n_j[i], held[i], n_i[i] = _sample_input(i, k, x_j[i], command, jack_noise, current_noise,
+                                                              feedback_mode, a_fb[i], fb_lsb[i])
+            out_feedback[i, k] = held[i]
+        for _ in range(steps_per_sample):
+            for i in range(n_cases):
+                fb = held[i] if feedback_mode == SAMPLED else a_fb[i] * x_j[i] + n_j[i]
+                x_f[i], v_f[i], x_s[i], v_s[i], x_j[i], v_j[i], stuck[i] = _step(
+                    x_f[i], v_f[i], x_s[i], x_j[i], v_j[i], stuck[i], fb, x_com[i], n_i[i], gm[i], pfm[i],
+                    spool_gain[i], spool_stiff[i], constants)
+    state[:, 0], state[:, 1], state[:, 2], state[:, 3], state[:, 4] = x_f, v_f, x_s, x_j, v_j
+    state[:, 5] = np.where(stuck, 1.0, 0.0)
 
 
 # One actuator gains nothing from threads and pays their wake-up on every block, which under load
@@ -187,6 +249,14 @@ _integrate_serial = numba.njit(cache=True)(types.FunctionType(
     _integrate.py_func.__code__.replace(co_name="_integrate_serial", co_qualname="_integrate_serial"),
     _integrate.py_func.__globals__, "_integrate_serial"))
 PARALLEL_FROM_CASES = 8
+
+
+def interpreted_kernel():
+    """_integrate run by CPython, its helpers too: the baseline the benchmark compares with."""
+    scope = dict(_integrate.py_func.__globals__)
+    for helper in (_step, _derived, _spool_terms, _sample_input, _sign):
+        scope[helper.py_func.__name__] = helper.py_func
+    return types.FunctionType(_integrate.py_func.__code__, scope, "_integrate_interpreted")
 
 
 def steps_per_sample(params: EhaParameters, sensor_rate_hz: float) -> int:
@@ -237,11 +307,16 @@ def advance(state, params: EhaParameters, gains, command_m, sensor_rate_hz, jack
     jack = np.empty((n_cases, n_samples))
     spool = np.empty((n_cases, n_samples))
     spool_speed = np.empty((n_cases, n_samples))
-    kernel = _integrate if n_cases >= PARALLEL_FROM_CASES else _integrate_serial
     if constants is None:
         constants = _constants(params)
     elif constants.shape[0] not in (1, n_cases) or np.any(constants[:, TIME_STEP] != params.time_step_s):
         raise ValueError("constants must be one row, or one row per case, at the time step of params")
+    if n_cases >= PARALLEL_FROM_CASES:
+        kernel = _integrate
+    elif n_cases > 1 and constants.shape[0] == 1:
+        kernel = _integrate_lockstep
+    else:
+        kernel = _integrate_serial
     fb_gain, fb_lsb = (np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=float), (n_cases,)))
                        for v in (feedback_gain, feedback_lsb_m))
     feedback = np.empty((n_cases, n_samples))

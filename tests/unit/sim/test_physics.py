@@ -7,7 +7,7 @@ import pytest
 
 from ehafdi_monitor.core.features import FEATURE_NAMES, FeatureConfig, extract_features
 from ehafdi_sim.core import model
-from ehafdi_sim.core.parameters import EhaParameters, FaultState, ParameterError
+from ehafdi_sim.core.parameters import EhaParameters, FaultState, ParameterError, faulted_gains
 from ehafdi_sim.core.step_test import Actuator, simulate_step_tests, with_time_step
 
 STEP = 0.01
@@ -197,6 +197,29 @@ def test_batch_and_real_time_actuator_agree():
     blocks = [actuator.advance(np.full(n, STEP)) for n in (1, 37, 500, 1463)]
     jack = np.concatenate([b[0] for b in blocks])
     np.testing.assert_array_equal(jack, batch.jack_m[0])
+
+
+@pytest.mark.parametrize("feedback", ["analog", "replay", "sampled", "sampled on an ADC"])
+def test_cases_stepped_together_or_apart_give_the_same_trajectories(feedback):
+    """The lockstep kernel (a few cases of one parameter set, as a finite-difference Jacobian
+    runs them) and the one-case kernel do the same arithmetic: the same bits."""
+    params = EhaParameters()
+    rng = np.random.default_rng(4)
+    n_cases, n = 3, 400
+    gains = faulted_gains(params, rng.uniform(0, 0.3, n_cases), rng.uniform(0, 0.3, n_cases))
+    command = np.full((n_cases, n), STEP)
+    command[:, :100] = 0.0
+    record = rng.normal(0.0, 1e-5, (n_cases, n))
+    options = {"analog": dict(jack_noise_m=record), "replay": dict(jack_feedback_m=record),
+               "sampled": dict(jack_feedback_m=record, sampled_feedback=True),
+               "sampled on an ADC": dict(jack_noise_m=record, sampled_feedback=True, feedback_lsb_m=2.4e-6)}[feedback]
+    together = model.advance(model.initial_state(n_cases, 0.001), params, gains, command, 10_000.0, **options)
+    apart = [model.advance(model.initial_state(1, 0.001), params, [g[k:k + 1] for g in gains],
+                           command[k:k + 1], 10_000.0, **{key: (v[k:k + 1] if isinstance(v, np.ndarray) else v)
+                                                          for key, v in options.items()})
+             for k in range(n_cases)]
+    for i, trace in enumerate(together):
+        np.testing.assert_array_equal(trace, np.vstack([a[i] for a in apart]))
 
 
 def test_noise_is_seeded_per_case():
