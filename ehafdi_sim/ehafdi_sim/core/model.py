@@ -49,6 +49,16 @@ def _sign(x):
 
 
 @numba.njit(cache=True, inline="always")
+def _end_stop(x, v, limit):
+    """An inelastic stop at +-limit: the position held there, a speed into the stop zeroed."""
+    if x > limit:
+        return limit, min(v, 0.0)
+    if x < -limit:
+        return -limit, max(v, 0.0)
+    return x, v
+
+
+@numba.njit(cache=True, inline="always")
 def _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, x_com, n_i, gm_i, pfm_i, spool_gain, spool_stiff, constants):
     """One time step of one actuator (eha_model.md §6.2); returns the new state and V_S.
     constants: _derived() of its row."""
@@ -66,12 +76,7 @@ def _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, x_com, n_i, gm_i, pfm_i, spool_gai
     x_f += dt * v_f
     if abs(x_f) < tiny:
         x_f = 0.0
-    if x_f > x_fm:
-        x_f = x_fm
-        v_f = min(v_f, 0.0)
-    elif x_f < -x_fm:
-        x_f = -x_fm
-        v_f = max(v_f, 0.0)
+    x_f, v_f = _end_stop(x_f, v_f, x_fm)
     # 3. pilot stage and massless spool (2.8), pilot pressure limit (2.9), spool stops
     v_s = spool_gain * (x_f - spool_stiff * x_s)
     if abs(v_s) < tiny:
@@ -80,12 +85,7 @@ def _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, x_com, n_i, gm_i, pfm_i, spool_gai
     if abs(p_f) > pfm_i:
         v_s = (_sign(p_f) * pfm_i * a_s - k_ff * x_s) / c_s
     x_s += dt * v_s
-    if x_s > x_sm:
-        x_s = x_sm
-        v_s = min(v_s, 0.0)
-    elif x_s < -x_sm:
-        x_s = -x_sm
-        v_s = max(v_s, 0.0)
+    x_s, v_s = _end_stop(x_s, v_s, x_sm)
     # 4. valve block (2.11-2.12) and jack with four-case dry friction (§2.6)
     a0 = gp2_den * x_s
     f_r = f_r0 + k_r * x_j
@@ -115,12 +115,7 @@ def _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, x_com, n_i, gm_i, pfm_i, spool_gai
     else:
         v_j = 0.0
     x_j += dt * v_j
-    if x_j > x_jm:
-        x_j = x_jm
-        v_j = min(v_j, 0.0)
-    elif x_j < -x_jm:
-        x_j = -x_jm
-        v_j = max(v_j, 0.0)
+    x_j, v_j = _end_stop(x_j, v_j, x_jm)
     return x_f, v_f, x_s, v_s, x_j, v_j, v_j == 0.0
 
 
@@ -254,7 +249,7 @@ PARALLEL_FROM_CASES = 8
 def interpreted_kernel():
     """_integrate run by CPython, its helpers too: the baseline the benchmark compares with."""
     scope = dict(_integrate.py_func.__globals__)
-    for helper in (_step, _derived, _spool_terms, _sample_input, _sign):
+    for helper in (_step, _end_stop, _derived, _spool_terms, _sample_input, _sign):
         scope[helper.py_func.__name__] = helper.py_func
     return types.FunctionType(_integrate.py_func.__code__, scope, "_integrate_interpreted")
 
