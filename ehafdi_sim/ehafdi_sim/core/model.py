@@ -20,6 +20,10 @@ FLAPPER, FLAPPER_SPEED, SPOOL, JACK, JACK_SPEED, STUCK = range(6)
 N_STATES = 6
 TIME_STEP = 23   # column of dt in the rows of _constants
 ANALOG, REPLAY, SAMPLED = 0, 1, 2   # the controller's jack feedback (see _integrate)
+# Flushing decaying states before they turn subnormal (subnormal arithmetic is ~100x slower)
+# costs three tests on the step's dependency chain. A sample whose states all start above this
+# cannot bring one down to the flush level (1e-200) within its steps, so it skips the tests.
+FLUSH_WATCH = 1e-100
 
 
 def initial_state(n_cases: int, jack_m: float = 0.0) -> np.ndarray:
@@ -59,27 +63,32 @@ def _end_stop(x, v, limit):
 
 
 @numba.njit(cache=True, inline="always")
-def _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, x_com, n_i, gm_i, pfm_i, spool_gain, spool_stiff, constants):
+def _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, x_com, n_i, gm_i, pfm_i, spool_gain, spool_stiff, constants,
+          flush):
     """One time step of one actuator (eha_model.md §6.2); returns the new state and V_S.
-    constants: _derived() of its row."""
+    constants: _derived() of its row. flush: zero the decaying states below 1e-200 (FLUSH_WATCH)."""
     (gsa, cor_max, dt_over_jf, k_fe, k_fb, c_f, dt, x_fm, k_ff, c_s, a_s, inv_a_s, x_sm, gp2_den, f_r0,
      k_r, a_j, dp, f_sj, f_dj, cm, inv_lin, inv_sat, inv_b0, x_jm) = constants
-    tiny = 1e-200   # flush decaying states before they turn subnormal: subnormal arithmetic is ~100x slower
-    # 1. servo-amplifier and torque motor
+    tiny = 1e-200
+    # 1. servo-amplifier and torque motor; the limit as branches, not min/max: the processor
+    # predicts a branch, but a min/max would sit on the step's chain of dependent operations
     cor = gsa * (x_com - fb) + n_i
-    cor = min(max(cor, -cor_max), cor_max)
+    if cor > cor_max:
+        cor = cor_max
+    elif cor < -cor_max:
+        cor = -cor_max
     t_m = gm_i * cor
     # 2. armature/flapper, semi-implicit Euler, inelastic nozzle stops
     v_f += dt_over_jf * (t_m - k_fe * x_f - k_fb * x_s - c_f * v_f)
-    if abs(v_f) < tiny:
+    if flush and abs(v_f) < tiny:
         v_f = 0.0
     x_f += dt * v_f
-    if abs(x_f) < tiny:
+    if flush and abs(x_f) < tiny:
         x_f = 0.0
     x_f, v_f = _end_stop(x_f, v_f, x_fm)
     # 3. pilot stage and massless spool (2.8), pilot pressure limit (2.9), spool stops
     v_s = spool_gain * (x_f - spool_stiff * x_s)
-    if abs(v_s) < tiny:
+    if flush and abs(v_s) < tiny:
         v_s = 0.0
     p_f = (k_ff * x_s + c_s * v_s) * inv_a_s
     if abs(p_f) > pfm_i:
@@ -117,6 +126,12 @@ def _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, x_com, n_i, gm_i, pfm_i, spool_gai
     x_j += dt * v_j
     x_j, v_j = _end_stop(x_j, v_j, x_jm)
     return x_f, v_f, x_s, v_s, x_j, v_j, v_j == 0.0
+
+
+@numba.njit(cache=True, inline="always")
+def _near_flush(x_f, v_f, v_s):
+    """A decaying state may reach the flush level within this sample (see FLUSH_WATCH)."""
+    return abs(x_f) < FLUSH_WATCH or abs(v_f) < FLUSH_WATCH or abs(v_s) < FLUSH_WATCH
 
 
 @numba.njit(cache=True)
@@ -195,10 +210,11 @@ def _integrate(state, gm, gq1, gp1, pfm, c, command, jack_noise, current_noise, 
             x_com, n_j, held, n_i = _sample_input(i, k, x_j, command, jack_noise, current_noise, feedback_mode,
                                                   a_fb, lsb)
             out_feedback[i, k] = held
+            flush = _near_flush(x_f, v_f, v_s)
             for _ in range(steps_per_sample):
                 fb = held if feedback_mode == SAMPLED else a_fb * x_j + n_j
                 x_f, v_f, x_s, v_s, x_j, v_j, stuck = _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, x_com, n_i, gm_i,
-                                                            pfm_i, spool_gain, spool_stiff, constants)
+                                                            pfm_i, spool_gain, spool_stiff, constants, flush)
         state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4] = x_f, v_f, x_s, x_j, v_j
         state[i, 5] = 1.0 if stuck else 0.0
 
@@ -227,12 +243,15 @@ def _integrate_lockstep(state, gm, gq1, gp1, pfm, c, command, jack_noise, curren
             x_com[i], n_j[i], held[i], n_i[i] = _sample_input(i, k, x_j[i], command, jack_noise, current_noise,
                                                               feedback_mode, a_fb[i], fb_lsb[i])
             out_feedback[i, k] = held[i]
+        flush = False
+        for i in range(n_cases):
+            flush = flush or _near_flush(x_f[i], v_f[i], v_s[i])
         for _ in range(steps_per_sample):
             for i in range(n_cases):
                 fb = held[i] if feedback_mode == SAMPLED else a_fb[i] * x_j[i] + n_j[i]
                 x_f[i], v_f[i], x_s[i], v_s[i], x_j[i], v_j[i], stuck[i] = _step(
                     x_f[i], v_f[i], x_s[i], x_j[i], v_j[i], stuck[i], fb, x_com[i], n_i[i], gm[i], pfm[i],
-                    spool_gain[i], spool_stiff[i], constants)
+                    spool_gain[i], spool_stiff[i], constants, flush)
     state[:, 0], state[:, 1], state[:, 2], state[:, 3], state[:, 4] = x_f, v_f, x_s, x_j, v_j
     state[:, 5] = np.where(stuck, 1.0, 0.0)
 
@@ -249,7 +268,7 @@ PARALLEL_FROM_CASES = 8
 def interpreted_kernel():
     """_integrate run by CPython, its helpers too: the baseline the benchmark compares with."""
     scope = dict(_integrate.py_func.__globals__)
-    for helper in (_step, _end_stop, _derived, _spool_terms, _sample_input, _sign):
+    for helper in (_step, _end_stop, _near_flush, _derived, _spool_terms, _sample_input, _sign):
         scope[helper.py_func.__name__] = helper.py_func
     return types.FunctionType(_integrate.py_func.__code__, scope, "_integrate_interpreted")
 

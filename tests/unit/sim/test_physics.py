@@ -222,6 +222,22 @@ def test_cases_stepped_together_or_apart_give_the_same_trajectories(feedback):
         np.testing.assert_array_equal(trace, np.vstack([a[i] for a in apart]))
 
 
+def test_a_settled_actuator_flushes_its_decaying_states_to_zero():
+    """At rest the flapper speed decays towards zero for ever; the kernel flushes it below 1e-200,
+    before it turns subnormal (and ~100x slower), though it checks only in samples near that level."""
+    params = EhaParameters()
+    n = 30_000                     # 3 s at 10 kHz, noise-free: the decay is never disturbed
+    command = np.full((1, n), STEP)
+    command[:, :100] = 0.0
+    state = model.initial_state(1)
+    _, spool, spool_speed = model.advance(state, params, faulted_gains(params, 0.1, 0.05), command, 10_000.0)
+    assert state[0, model.FLAPPER_SPEED] == 0.0
+    smallest_normal = np.finfo(float).tiny
+    for values in (state[0, :5], spool[0], spool_speed[0]):
+        magnitude = np.abs(values)
+        assert np.all((magnitude == 0.0) | (magnitude >= smallest_normal))
+
+
 def test_noise_is_seeded_per_case():
     a = simulate_step_tests([0.0, 0.1], [0.0, 0.1], noise_jack_m=1e-5, noise_spool_m=1e-6, seed=[7, 8])
     b = simulate_step_tests([0.1], [0.1], noise_jack_m=1e-5, noise_spool_m=1e-6, seed=[8])
