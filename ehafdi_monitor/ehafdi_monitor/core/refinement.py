@@ -21,12 +21,14 @@ Pure: numpy and the ehafdi_sim physics, no rclpy.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ehafdi_sim.core import model
-from ehafdi_sim.core.parameters import EhaParameters, faulted_gains
+from ehafdi_sim.core.parameters import EhaParameters, fault_laws, faulted_gains
 
 from .noise import RESOLUTION_FLOOR_M, sigma_from_differences
 
@@ -99,7 +101,7 @@ def _plateau_m(params: EhaParameters, gains) -> np.ndarray:
 
 def _servovalve_time_constant_s(params: EhaParameters, clogging: float, law: str) -> float:
     """A_S*K_FE/(GQ1*K_FB): the spool's approach to its plateau."""
-    gq1 = faulted_gains(params, clogging, 0.0, law, extrapolate=True)[1]
+    gq1 = fault_laws(params, clogging, 0.0, law)[1]
     return float(params.spool_area_m2 * params.effective_flapper_stiffness
                  / (gq1 * params.feedback_wire_gain_nm_per_m))
 
@@ -117,6 +119,22 @@ def saturated_samples(jack_m, step_from_m: float, step_m: float, params: EhaPara
     limit = params.max_current_a / params.amplifier_gain_a_per_m + margin_m
     below = np.flatnonzero(error < limit)
     return int(below[0]) if below.size else int(mean.size)
+
+
+@functools.lru_cache(maxsize=16)
+def _replay_setup(params: EhaParameters, rate_hz: float):
+    """The kernel's row of constants and its steps per sample, for these physics at this rate."""
+    return model._constants(params), model.steps_per_sample(params, rate_hz)
+
+
+@numba.njit(cache=True)
+def _gauss_newton_step(jacobian, residual):
+    """The least-squares step (J'J)^-1 J'r over the rows with a finite residual (a lost sample
+    carries no information), and that J'J: a few columns, and the covariance inverts it anyway."""
+    rows = np.flatnonzero(np.isfinite(residual))
+    fitted = np.ascontiguousarray(jacobian[rows])
+    normal = fitted.T @ fitted
+    return np.linalg.solve(normal, fitted.T @ np.ascontiguousarray(residual[rows])), normal
 
 
 def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m: float,
@@ -179,16 +197,20 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
     def feedback(thetas: np.ndarray, n: int) -> np.ndarray:
         """The replayed loop input of each parameter row: the record, its lost rest samples moved."""
         fed = np.repeat(jack[None, :n], len(thetas), axis=0)
-        fed[:, lost_rest] += thetas[:, 2:]
+        if lost_rest.size:
+            fed[:, lost_rest] += thetas[:, 2:]
         return fed
 
+    constants, steps_per_sample = _replay_setup(params, rate_hz)
+
     def simulate(thetas: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Model jack and spool over the command's samples, and the plateau, per parameter row."""
+        """Model jack and spool over the command's samples, and the plateau, per parameter row.
+        The iterates stay within the fault laws' extrapolated range (clipped below)."""
         m, n = len(thetas), command.size
-        gains = faulted_gains(params, thetas[:, 0], thetas[:, 1], law, extrapolate=True)
-        state = model.initial_state(m, float(jack[0]))
-        j, s, _ = model.advance(state, params, gains, np.broadcast_to(command, (m, n)), rate_hz,
-                                jack_feedback_m=feedback(thetas, n), sampled_feedback=sampled_feedback)
+        gains = fault_laws(params, thetas[:, 0], thetas[:, 1], law)
+        j, s = model.replay(model.initial_state(m, float(jack[0])), gains, constants,
+                            np.repeat(command[None], m, axis=0), steps_per_sample, feedback(thetas, n),
+                            sampled_feedback)
         return j, s, sign * _plateau_m(params, gains)
 
     # After the fit, the model is compared with the record over the horizon (the novelty test).
@@ -207,12 +229,16 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
             n_sim, command, dynamic, plateau = split(float(theta[0]))
             _, s, top = simulate(np.vstack([theta, theta + np.diag(steps)]), command)
             s = s[:, burn_in:]
-            jacobian = np.vstack([((s[1:] - s[0]) / steps[:, None]).T,
-                                  np.tile((top[1:] - top[0]) / steps, (plateau.size, 1))])
+            n_dynamic = dynamic.size
+            # rows: the dynamic spool samples, the plateau's, the priors of the lost readings
+            jacobian = np.zeros((n_dynamic + plateau.size + n_lost, theta.size))
+            jacobian[:n_dynamic] = ((s[1:] - s[0]) / steps[:, None]).T
+            jacobian[n_dynamic:n_dynamic + plateau.size] = (top[1:] - top[0]) / steps
             # The prior of a lost reading, in the spool residual's units: N(0, LOST_SAMPLE_VARIANCE sigma_j^2).
             plateau_sigma, _ = sigma_from_differences(plateau)
             prior_weight = plateau_sigma / (np.sqrt(LOST_SAMPLE_VARIANCE) * jack_sigma_m)
-            jacobian = np.vstack([jacobian, np.hstack([np.zeros((n_lost, 2)), prior_weight * np.eye(n_lost)])])
+            if n_lost:
+                jacobian[n_dynamic + plateau.size:, 2:] = prior_weight * np.eye(n_lost)
             s, top = s[0], top[0]
             replayed = None
         else:
@@ -222,10 +248,7 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
             replayed = theta.copy(), model_jack, model_spool
             s = model_spool[burn_in:n_sim]
         residual = np.concatenate([dynamic - s, plateau - top, -prior_weight * theta[2:]])
-        rows = np.isfinite(residual)         # lost spool samples carry no information
-        fitted_rows = jacobian[rows]
-        # normal equations: a few columns, and the covariance inverts J'J anyway
-        delta = np.linalg.solve(fitted_rows.T @ fitted_rows, fitted_rows.T @ residual[rows])
+        delta, normal = _gauss_newton_step(jacobian, residual)
         theta = theta + delta
         theta[:2] = np.clip(theta[:2], -0.9, 0.95)
         if np.max(np.abs(delta[:2])) < config.tolerance:
@@ -247,12 +270,12 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
     sensitivity = lost_feedback_sensitivity(params, theta_replayed[:2], law, command, replay, lost_later,
                                             rate_hz, sampled_feedback, model_spool)
     jack_residual = jack_seen[burn_in:n_horizon] - model_jack[burn_in:]
-    jack_residual = jack_residual - np.nanmean(jack_residual[:n_pre - burn_in])
+    rest = jack_residual[:n_pre - burn_in]
+    jack_residual = jack_residual - np.mean(rest[np.isfinite(rest)])
     held_fit = fitted[np.isfinite(fitted)]
     residual_sigma = max(float(np.sqrt(held_fit @ held_fit / max(held_fit.size - 2 - n_lost, 1))),
                          RESOLUTION_FLOOR_M)
-    jacobian = jacobian[rows]
-    covariance = residual_sigma ** 2 * np.linalg.inv(jacobian.T @ jacobian)[:2, :2]
+    covariance = residual_sigma ** 2 * np.linalg.inv(normal)[:2, :2]
     return Refinement(clogging=float(theta[0]), gain_loss=float(theta[1]), covariance=covariance,
                       residual_sigma_m=residual_sigma, plateau_sigma_m=plateau_sigma,
                       samples=int(held_fit.size), iterations=iteration, spool_fit_residual_m=fitted,

@@ -370,3 +370,20 @@ def warm_up() -> None:
         integrate_one(initial_state(1), gains, _constants(p), np.zeros((1, 1)), 1)
         integrate_one(initial_state(1), gains, _constants(p), np.zeros((1, 1)), 1, adc_step_m=1e-6)
         _warm = True
+
+
+def replay(state, gains, constants, command, steps, jack_record, sampled_feedback: bool = False):
+    """advance() with jack_feedback_m, its set-up precomputed, for cases that share one row of
+    constants: a monitor replays each window through the model several times.
+
+    command and jack_record are (n_cases, n_samples) float arrays, C-contiguous; gains one
+    array per gain of n_cases; steps from steps_per_sample. Returns (jack, spool) positions."""
+    n_cases, n = command.shape
+    jack, spool, spool_speed, feedback = (np.empty((n_cases, n)) for _ in range(4))
+    zero = np.zeros(n_cases)
+    kernel = (_integrate if n_cases >= PARALLEL_FROM_CASES else
+              _integrate_lockstep if n_cases > 1 else _integrate_serial)
+    kernel(state, gains[0], gains[1], gains[2], gains[3], constants, command, jack_record, _NO_NOISE,
+           steps, jack, spool, spool_speed, SAMPLED if sampled_feedback else REPLAY, zero, zero, feedback)
+    return jack, spool
+

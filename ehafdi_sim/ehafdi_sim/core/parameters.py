@@ -149,6 +149,14 @@ def faulted_gains(params: EhaParameters, clogging, gain_loss, clogging_law: str 
             raise ParameterError(f"{name} must be a damage fraction in [{lowest:g}, 1), got {value[bad].ravel()[0]!r}")
     if clogging_law not in CLOGGING_LAWS:
         raise ParameterError(f"clogging_law must be one of {CLOGGING_LAWS}, got {clogging_law!r}")
+    return fault_laws(params, clogging, gain_loss, clogging_law)
+
+
+def fault_laws(params: EhaParameters, clogging, gain_loss, clogging_law: str = "physical"):
+    """faulted_gains without its checks, for an estimator whose iterates stay in the extrapolated
+    range by construction and which evaluates the laws several times per window."""
+    import numpy as np
+
     remaining = 1.0 - clogging
     flow_factor = np.sqrt(remaining) if clogging_law == "physical" else remaining
     gm = params.torque_motor_gain_nm_per_a * (1.0 - gain_loss)
