@@ -82,9 +82,13 @@ def novelty_test(fit: Refinement, jack_sigma_m: float, threshold: float = DEFAUL
             ("spool_fit", fit.spool_fit_residual_m, spool_sigma, fit.spool_fit_lost_sensitivity),
             ("spool_late", fit.spool_late_residual_m, spool_sigma, fit.spool_late_lost_sensitivity),
             ("jack", fit.jack_residual_m, jack_sigma_m, None)):
-        variance = expected_variance(sigma, lost, jack_sigma_m, residual.size)
         held = np.isfinite(residual)          # lost samples are not compared
-        if held.any():
-            ratios[name] = float(np.mean(residual[held] ** 2 / variance[held]))
+        kept = residual[held]
+        if not kept.size:
+            continue
+        if lost is None:                      # the same variance at every sample
+            ratios[name] = float(kept @ kept) / kept.size / sigma ** 2
+        else:
+            ratios[name] = float(np.mean(kept ** 2 / expected_variance(sigma, lost, jack_sigma_m, residual.size)[held]))
     statistic = max(ratios.values()) if ratios else float("nan")
     return NoveltyTest(ratios, statistic, float(threshold), jack_sigma_m, spool_sigma)

@@ -130,11 +130,11 @@ def _replay_setup(params: EhaParameters, rate_hz: float):
 @numba.njit(cache=True)
 def _gauss_newton_step(jacobian, residual):
     """The least-squares step (J'J)^-1 J'r over the rows with a finite residual (a lost sample
-    carries no information), and that J'J: a few columns, and the covariance inverts it anyway."""
+    carries no information), and that (J'J)^-1: a few columns, and the covariance needs it."""
     rows = np.flatnonzero(np.isfinite(residual))
     fitted = np.ascontiguousarray(jacobian[rows])
-    normal = fitted.T @ fitted
-    return np.linalg.solve(normal, fitted.T @ np.ascontiguousarray(residual[rows])), normal
+    inverse = np.linalg.inv(fitted.T @ fitted)
+    return inverse @ (fitted.T @ np.ascontiguousarray(residual[rows])), inverse
 
 
 def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m: float,
@@ -248,12 +248,13 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
             replayed = theta.copy(), model_jack, model_spool
             s = model_spool[burn_in:n_sim]
         residual = np.concatenate([dynamic - s, plateau - top, -prior_weight * theta[2:]])
-        delta, normal = _gauss_newton_step(jacobian, residual)
+        delta, inverse_normal = _gauss_newton_step(jacobian, residual)
         theta = theta + delta
-        theta[:2] = np.clip(theta[:2], -0.9, 0.95)
-        if np.max(np.abs(delta[:2])) < config.tolerance:
+        theta[0], theta[1] = min(max(theta[0], -0.9), 0.95), min(max(theta[1], -0.9), 0.95)
+        largest = max(abs(delta[0]), abs(delta[1]))      # of the damage fractions
+        if largest < config.tolerance:
             break
-        if iteration >= 2 and np.max(np.abs(delta[:2])) > config.rejacobian_step:
+        if iteration >= 2 and largest > config.rejacobian_step:
             jacobian = None     # still far from the optimum: the seed's Jacobian is not good enough
     else:
         raise RefinementError(f"the fit did not converge in {config.max_iterations} iterations")
@@ -275,7 +276,7 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
     held_fit = fitted[np.isfinite(fitted)]
     residual_sigma = max(float(np.sqrt(held_fit @ held_fit / max(held_fit.size - 2 - n_lost, 1))),
                          RESOLUTION_FLOOR_M)
-    covariance = residual_sigma ** 2 * np.linalg.inv(normal)[:2, :2]
+    covariance = residual_sigma ** 2 * inverse_normal[:2, :2]
     return Refinement(clogging=float(theta[0]), gain_loss=float(theta[1]), covariance=covariance,
                       residual_sigma_m=residual_sigma, plateau_sigma_m=plateau_sigma,
                       samples=int(held_fit.size), iterations=iteration, spool_fit_residual_m=fitted,

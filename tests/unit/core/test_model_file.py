@@ -67,7 +67,16 @@ def test_round_trip_gives_identical_outputs_and_metadata(saved):
     assert list(path.parent.iterdir()) == [path]  # no temporary file left behind
 
 
-def test_model_id_identifies_the_weights(tmp_path):
+def test_model_id_identifies_the_weights(tmp_path, monkeypatch):
+    # The id covers the metadata, its creation time too: the three saves share one clock reading.
+    import datetime
+    from types import SimpleNamespace
+
+    from ehafdi_monitor.core import model_file
+
+    now = datetime.datetime(2026, 12, 15, 8, 0, 0, tzinfo=datetime.timezone.utc)
+    clock = SimpleNamespace(now=lambda tz=None: now)
+    monkeypatch.setattr(model_file, "_dt", SimpleNamespace(datetime=clock, timezone=datetime.timezone))
     a = save_model(tmp_path / "a.pt", make_cascade(0), metadata())
     b = save_model(tmp_path / "b.pt", make_cascade(0), metadata())
     c = save_model(tmp_path / "c.pt", make_cascade(1), metadata())
