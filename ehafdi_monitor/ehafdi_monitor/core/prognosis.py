@@ -39,6 +39,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Iterable, Mapping, Sequence
 
+import numba
 import numpy as np
 
 FAULTS = ("clogging", "gain_loss")
@@ -224,11 +225,16 @@ class _Posterior:
         dt = float(t_ref) - self.t_ref
         if dt == 0.0:
             return self
-        phi = _basis(self.growth, np.array([dt]))[:, 0][:, None]          # (rows, 1)
+        phi = _basis_samples(self.growth, dt)[:, None]                      # (rows, 1)
         grow = np.exp(np.clip(self.growth * dt, -700.0, 700.0))[:, None]
-        a = np.zeros(self.cov.shape)
-        a[..., 0, 0], a[..., 0, 1], a[..., 1, 1] = 1.0, phi, grow
-        cov = a @ self.cov @ np.swapaxes(a, -1, -2)
+        # A C A' with A = [[1, phi], [0, grow]], element by element
+        c = self.cov
+        top = (c[..., 0, 0] + phi * c[..., 1, 0], c[..., 0, 1] + phi * c[..., 1, 1])    # row 0 of A C
+        cov = np.empty(c.shape)
+        cov[..., 0, 0] = top[0] + top[1] * phi
+        cov[..., 0, 1] = top[1] * grow
+        cov[..., 1, 0] = grow * c[..., 1, 0] + grow * c[..., 1, 1] * phi
+        cov[..., 1, 1] = grow * c[..., 1, 1] * grow
         return _Posterior(t_ref=float(t_ref), span=self.span, growth=self.growth, scatter=self.scatter,
                           weight=self.weight, d_hat=self.d_hat + phi * self.r_hat, r_hat=grow * self.r_hat,
                           cov=cov, p_linear=self.p_linear, t_first=self.t_first)
@@ -238,7 +244,7 @@ class _Posterior:
         of (d, r) takes it as a Kalman update does, and the cell's weight is multiplied by the
         diagnosis's predictive density there. Exact given the grid; the grid itself (k over
         the span, the scatter over the median sigma) is renewed at the next fit."""
-        phi = _basis(self.growth, np.array([float(t_h) - self.t_ref]))[:, 0][:, None]   # (rows, 1)
+        phi = _basis_samples(self.growth, float(t_h) - self.t_ref)[:, None]   # (rows, 1)
         c = self.cov
         ch0 = c[..., 0, 0] + phi * c[..., 0, 1]                  # C h, h = (1, phi)
         ch1 = c[..., 1, 0] + phi * c[..., 1, 1]
@@ -280,14 +286,9 @@ class _Posterior:
         counts = np.diff(np.searchsorted(u, cdf * (1.0 / cdf[-1]), side="right"), prepend=0)
         counts[-1] += n - counts.sum()                 # rounding of the last cdf value
         idx = np.repeat(np.arange(cdf.size), counts)
-        rows, cols = np.unravel_index(idx, self.weight.shape)
-        c = self.cov[rows, cols]
-        l11 = np.sqrt(np.maximum(c[:, 0, 0], 0.0))
-        l21 = np.divide(c[:, 0, 1], l11, out=np.zeros(n), where=l11 > 0)
-        l22 = np.sqrt(np.maximum(c[:, 1, 1] - l21 ** 2, 0.0))
-        d = self.d_hat[rows, cols] + l11 * z1
-        r = self.r_hat[rows, cols] + l21 * z1 + l22 * z2
-        return d, r, self.growth[rows], self.scatter[cols]
+        columns = self.weight.shape[1]
+        d, r = _cell_samples(idx, z1, z2, self.d_hat.ravel(), self.r_hat.ravel(), self.cov.reshape(-1, 2, 2))
+        return d, r, self.growth[idx // columns], self.scatter[idx % columns]
 
 
 def draws(n: int, rng: np.random.Generator) -> tuple:
@@ -397,17 +398,39 @@ def _single_point_proof(weight, log_post, t, y, s, t_ref, tau, growth, scatter, 
 def crossing_times(threshold_pct: float, d, r, k) -> np.ndarray:
     """Time from t_ref at which each sampled trajectory reaches threshold_pct: +inf if it never
     does (rate <= 0), -inf if it lies below the threshold at every past time."""
-    d, r, k = (np.asarray(a, dtype=float) for a in (d, r, k))
-    gap = threshold_pct - d
-    out = np.full(d.shape, np.inf)
-    grows = r > 0
-    lin = grows & (k == 0)
-    out[lin] = gap[lin] / r[lin]
-    exp_ = grows & (k > 0)
-    arg = 1.0 + k[exp_] * gap[exp_] / r[exp_]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out[exp_] = np.where(arg > 0, np.log(np.where(arg > 0, arg, 1.0)) / k[exp_], -np.inf)
+    d, r, k = (np.ascontiguousarray(a, dtype=float) for a in (d, r, k))
+    return _crossing_times(float(threshold_pct), d.ravel(), r.ravel(), k.ravel()).reshape(d.shape)
+
+
+# Compiled: the forecast of every fault runs these on its 2,000 samples at each diagnosis, where
+# numpy's masks and temporaries cost several times the arithmetic.
+
+@numba.njit(cache=True)
+def _crossing_times(threshold, d, r, k):
+    out = np.full(d.size, np.inf)
+    for i in range(d.size):
+        if r[i] > 0.0:
+            gap = threshold - d[i]
+            if k[i] == 0.0:
+                out[i] = gap / r[i]
+            elif k[i] > 0.0:
+                arg = 1.0 + k[i] * gap / r[i]
+                out[i] = math.log(arg) / k[i] if arg > 0.0 else -np.inf
     return out
+
+
+@numba.njit(cache=True)
+def _cell_samples(idx, z1, z2, d_hat, r_hat, cov):
+    """(d, r) of each sample from its cell's Gaussian: mean plus the Cholesky factor times (z1, z2)."""
+    d, r = np.empty(idx.size), np.empty(idx.size)
+    for i in range(idx.size):
+        c = cov[idx[i]]
+        l11 = math.sqrt(max(c[0, 0], 0.0))
+        l21 = c[0, 1] / l11 if l11 > 0.0 else 0.0
+        l22 = math.sqrt(max(c[1, 1] - l21 * l21, 0.0))
+        d[i] = d_hat[idx[i]] + l11 * z1[i]
+        r[i] = r_hat[idx[i]] + l21 * z1[i] + l22 * z2[i]
+    return d, r
 
 
 # ---- one fault -----------------------------------------------------------------------------
@@ -688,7 +711,8 @@ def _agree(suspects, gate) -> bool:
 
 
 def _basis_samples(k: np.ndarray, dt: float) -> np.ndarray:
-    """(exp(k dt) - 1) / k per sample, dt where k = 0."""
+    """(exp(k dt) - 1) / k for each k (samples, or a grid's growth rates), dt where k = 0:
+    _basis at one time."""
     k = np.asarray(k, dtype=float)
     with np.errstate(over="ignore", invalid="ignore"):
         phi = np.expm1(np.clip(k * dt, -700.0, 700.0)) / np.where(k == 0, 1.0, k)
