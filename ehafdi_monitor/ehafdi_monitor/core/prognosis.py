@@ -419,6 +419,14 @@ def _crossing_times(threshold, d, r, k):
     return out
 
 
+def warm_up() -> None:
+    """Load the compiled forecast helpers now, not at a monitor's first prognosis (a few tenths
+    of a second from numba's cache)."""
+    one = np.ones(1)
+    _crossing_times(2.0, one, one, one)
+    _cell_samples(np.zeros(1, dtype=np.int64), one, one, one, one, np.ones((1, 2, 2)))
+
+
 @numba.njit(cache=True)
 def _cell_samples(idx, z1, z2, d_hat, r_hat, cov):
     """(d, r) of each sample from its cell's Gaussian: mean plus the Cholesky factor times (z1, z2)."""

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .diagnosis import Diagnosis
 from .history import FaultRecord, HistoryError, HistoryRow, HistoryStore, Retention, resume
-from .prognosis import DIAGNOSED, Prognoser, Prognosis, PrognosisConfig
+from .prognosis import DIAGNOSED, Prognoser, Prognosis, PrognosisConfig, warm_up
 
 RESUME_ROWS = 1600   # rows read back at start: the prognoser keeps 400 per segment and fault
 REOPEN_EVERY = 10    # a store that could not be opened is tried again after this many diagnoses
@@ -52,6 +52,7 @@ class HealthTracker:
         """A tracker on the actuator's store, resumed from it. A store that cannot be opened or
         read leaves the tracker working from memory, with store_error saying why; it tries to
         open it again every REOPEN_EVERY diagnoses."""
+        warm_up()
         tracker = cls(config)
         tracker._opener = lambda: HistoryStore.for_actuator(actuator or "eha", directory,
                                                             retention=retention or Retention())
