@@ -308,6 +308,25 @@ def node(ros_context, model_path):
     n.destroy_node()
 
 
+def test_unreadable_block_bytes_are_refused_and_the_stream_goes_on(node):
+    """The raw subscription's callback: bytes that are no SampleBlock are counted as malformed,
+    with the reason, and the serialised blocks around them give their windows."""
+    from rclpy.serialization import serialize_message
+
+    messages = sample_blocks(*step_test_stream(5_500))     # step tests at 0.05 and 0.30 s
+    for k, (topic, msg) in enumerate(messages):
+        if k == 40:
+            node.on_serialized_block("jack_position", b"\x00\x01\x00\x00 not a block")
+            node.on_serialized_block("spool_position", serialize_message(msg)[:-16])   # cut short
+        node.on_serialized_block(topic, serialize_message(msg))
+    c = node.aligner.counters
+    assert c.malformed == 2 and c.blocks_received == len(messages) + 2
+    assert [w.valid for w in node.windows] == [True, True], [w.reason for w in node.windows]
+    assert node.callback_errors == 0
+    last = {kv.key: kv.value for kv in node.status().values}["last_refusal"]
+    assert last.startswith("spool_position block:") and "samples announced" in last
+
+
 def test_one_block_at_another_period_no_longer_locks_the_node_out(node):
     """Issue 15 item 1, reproduced: one jack block at 2e-4 s, then a healthy stream, gave no valid
     window for good (period_mismatches grew with every block)."""

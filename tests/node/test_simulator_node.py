@@ -584,7 +584,7 @@ def test_pre_serialised_sample_blocks_equal_what_rclpy_serialises():
     import array
 
     from ehafdi_msgs.msg import SampleBlock
-    from ehafdi_sim.nodes.sample_block_wire import serialized_sample_block
+    from ehafdi_common.sample_block_wire import serialized_sample_block
     from rclpy.serialization import deserialize_message, serialize_message
 
     rng = np.random.default_rng(0)

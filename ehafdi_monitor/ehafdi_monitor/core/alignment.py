@@ -241,8 +241,11 @@ class StreamAligner:
             self._refuse("malformed", f"{stream} block: malformed ({error})")
             return None
         if 0 < n <= self.max_block_samples and first >= 0 and self.min_period_s <= period <= self.max_period_s:
-            if type(values_m) is array.array and values_m.typecode == "d":    # as rclpy delivers float64[]
-                values = np.frombuffer(values_m, dtype=np.float64)
+            # as rclpy delivers float64[], or as read from the serialised block
+            fast = ((type(values_m) is array.array and values_m.typecode == "d")
+                    or (type(values_m) is np.ndarray and values_m.dtype == np.float64 and values_m.ndim == 1))
+            if fast:
+                values = _samples(values_m)
                 if not np.isfinite(values).all():
                     self.counters.nan_samples += int(n - np.count_nonzero(np.isfinite(values)))
                 return _Block(first, first + n, period, stamp, values)
@@ -274,6 +277,11 @@ class StreamAligner:
         if not np.isfinite(values).all():
             self.counters.nan_samples += int(n - np.count_nonzero(np.isfinite(values)))
         return _Block(first, first + n, period, stamp, values)
+
+    def refuse_malformed(self, reason: str) -> None:
+        """Count a block that could not even be read (its bytes), with the reason."""
+        self.counters.blocks_received += 1
+        self._refuse("malformed", reason)
 
     def _refuse(self, counter: str, reason: str) -> list[Event]:
         setattr(self.counters, counter, getattr(self.counters, counter) + 1)

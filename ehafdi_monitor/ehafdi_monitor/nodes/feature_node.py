@@ -25,6 +25,7 @@ from ehafdi_common.contract import (DIAGNOSTICS, DIAGNOSTICS_PERIOD_S, DIAGNOSTI
 from ehafdi_common.diagnostics import diagnostic_status, publish_status, status_name
 from ehafdi_common.node_runner import spin
 from ehafdi_common.parameters import ChangeCounter, declare_table, described, float_range
+from ehafdi_common.sample_block_wire import WireError, parse_sample_block, serialized_sample_block
 from ehafdi_msgs.msg import SampleBlock, StepFeatures
 from ehafdi_sim.core.parameters import EhaParameters
 
@@ -91,8 +92,11 @@ class FeatureNode(Node):
         self.actuator = actuator_name(self)
         self.features_publisher = self.create_publisher(StepFeatures, FEATURES, FEATURES_QOS)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
+        # raw: the blocks are read straight from their bytes into numpy (sample_block_wire), which
+        # costs a sixteenth of rclpy's conversion to a Python message
         for topic in SENSOR_TOPICS:
-            self.create_subscription(SampleBlock, topic, partial(self.on_block, topic), SENSOR_QOS)
+            self.create_subscription(SampleBlock, topic, partial(self.on_serialized_block, topic), SENSOR_QOS,
+                                     raw=True)
 
         self.windows_published = 0
         self.windows_valid = 0
@@ -136,19 +140,33 @@ class FeatureNode(Node):
 
     # ---- input -------------------------------------------------------------------------------
 
+    def on_serialized_block(self, stream: str, data: bytes) -> None:
+        """The subscription callback of the three sensor topics: one serialised SampleBlock."""
+        try:
+            fields = parse_sample_block(data)
+        except WireError as error:
+            self._last_block_monotonic = time.monotonic()
+            self.aligner.refuse_malformed(f"{stream} block: {error}")
+            self.get_logger().warning(f"{stream} block not read: {error}", throttle_duration_sec=5.0)
+            return
+        self.take_block(stream, *fields)
+
     def on_block(self, stream: str, msg: SampleBlock) -> None:
-        """The subscription callback of the three sensor topics."""
+        """One SampleBlock message of a sensor topic (as rclpy delivers a message object)."""
+        stamp = msg.header.stamp
+        self.take_block(stream, msg.first_sample_index, msg.sample_period_s,
+                        stamp.sec * 1_000_000_000 + stamp.nanosec, msg.values_m)
+
+    def take_block(self, stream: str, first_sample_index, sample_period_s, stamp_ns, values_m) -> None:
         self._last_block_monotonic = time.monotonic()
         try:
-            stamp = msg.header.stamp
-            events = self.aligner.push(stream, msg.first_sample_index, msg.sample_period_s,
-                                       stamp.sec * 1_000_000_000 + stamp.nanosec, msg.values_m)
+            events = self.aligner.push(stream, first_sample_index, sample_period_s, stamp_ns, values_m)
             if events:
                 for window in feed_windower(events, self.windower):
                     self._publish(window)
         except Exception as error:  # survive anything on the inputs: count, log, go on
             self.callback_errors += 1
-            self.get_logger().error(f"{stream} block {msg.first_sample_index} not processed: "
+            self.get_logger().error(f"{stream} block {first_sample_index} not processed: "
                                     f"{type(error).__name__}: {error}", throttle_duration_sec=5.0)
 
 
@@ -251,8 +269,8 @@ def bench_feature_node(stream_s: float = 10.0, rate_hz: float = 10_000.0, block_
                        repeats: int = 3) -> dict:
     """CPU of the feature node's callback path (alignment, windows with repair, features, message
     construction and publishing) for one actuator's stream: the simulated healthy actuator with the
-    paper's sensor noise, in blocks as the simulator publishes them (SampleBlock with array.array
-    values, as rclpy delivers them), fed through the subscription callback. Also the share of its
+    paper's sensor noise, in blocks serialised as the simulator publishes them, fed through the
+    raw subscription's callback. Also the share of its
     stages, from the same blocks through an aligner alone and an aligner with a windower.
     Figures: the best of repeats runs, as % of one core at real time. Excludes the executor and
     DDS (see the figures of a real-time process for those)."""
@@ -266,18 +284,13 @@ def bench_feature_node(stream_s: float = 10.0, rate_hz: float = 10_000.0, block_
     block_n = max(1, int(round(block_s * rate_hz)))
     command = StepTestSchedule(period_s=step_test_period_s, first_step_s=0.05).commands(0, n, rate_hz)
     jack, spool = Actuator(sensor_rate_hz=rate_hz, noise_jack_m=10e-6, noise_spool_m=1e-6, seed=1).advance(command)
-    messages = []
-    for k in range(0, n - block_n + 1, block_n):
-        stamp = int(round(k / rate_hz * 1e9))
-        for topic, values in zip(SENSOR_TOPICS, (command, jack, spool)):
-            msg = SampleBlock(first_sample_index=k, sample_period_s=1.0 / rate_hz)
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-            msg.values_m = _float64s(values[k:k + block_n])
-            messages.append((topic, msg))
+    messages = [(topic, serialized_sample_block(int(round(k / rate_hz * 1e9)), k, 1.0 / rate_hz,
+                                                values[k:k + block_n]))
+                for k in range(0, n - block_n + 1, block_n)
+                for topic, values in zip(SENSOR_TOPICS, (command, jack, spool))]
 
-    def fields(topic, msg):
-        stamp = msg.header.stamp
-        return topic, msg.first_sample_index, msg.sample_period_s, stamp.sec * 1_000_000_000 + stamp.nanosec, msg.values_m
+    def fields(topic, data):
+        return (topic, *parse_sample_block(data))
 
     def best(run) -> float:
         times = []
@@ -289,13 +302,13 @@ def bench_feature_node(stream_s: float = 10.0, rate_hz: float = 10_000.0, block_
 
     def aligner_only():
         aligner = StreamAligner(SENSOR_TOPICS)
-        for topic, msg in messages:
-            aligner.push(*fields(topic, msg))
+        for topic, data in messages:
+            aligner.push(*fields(topic, data))
 
     def aligner_and_windower():
         aligner, windower = StreamAligner(SENSOR_TOPICS), StepWindower()
-        for topic, msg in messages:
-            events = aligner.push(*fields(topic, msg))
+        for topic, data in messages:
+            events = aligner.push(*fields(topic, data))
             if events:
                 feed_windower(events, windower)
 
@@ -309,8 +322,8 @@ def bench_feature_node(stream_s: float = 10.0, rate_hz: float = 10_000.0, block_
             node = FeatureNode(context=context, namespace=f"bench{len(nodes)}", parameter_overrides=overrides)
             nodes.append(node)
             start = time.thread_time()
-            for topic, msg in messages:
-                node.on_block(topic, msg)
+            for topic, data in messages:
+                node.on_serialized_block(topic, data)
             return time.thread_time() - start
 
         node_path()                               # warm-up: imports, caches, the model file

@@ -34,7 +34,7 @@ from ehafdi_msgs.msg import ActuatorState, SampleBlock
 from ..core.pacing import Pacer, effective_block_s, tick_period_s
 from ..core.parameters import ParameterError
 from ..core.simulator import SETTINGS, ActuatorStream, SimulatorConfig, simulator_status
-from .sample_block_wire import serialized_sample_block
+from ehafdi_common.sample_block_wire import serialized_sample_block
 
 MAX_LOGGED_REASON_CHARS = 300
 MAX_STATE_RATE_HZ = 100.0             # actuator_state messages per wall second at most
