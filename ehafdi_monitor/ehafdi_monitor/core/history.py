@@ -127,6 +127,7 @@ class HistoryStore:
         self.readonly = readonly
         self.last_error: HistoryError | None = None
         self._appends = 0
+        self._stored: int | None = None      # rows as this writer keeps count (see stored())
         self._db: sqlite3.Connection | None = None
         if synchronous not in ("NORMAL", "FULL", "EXTRA"):
             raise ValueError("synchronous: NORMAL, FULL or EXTRA")
@@ -221,6 +222,8 @@ class HistoryStore:
         sql = f"INSERT INTO diagnosis ({', '.join(COLUMNS[1:])}) VALUES ({', '.join('?' * len(values))})"
         row_id = self._run(lambda db: db.execute(sql, values).lastrowid)
         self._appends += 1
+        if self._stored is not None:
+            self._stored += 1
         if self._appends % self.retention.prune_every == 0:
             self.prune()
         return int(row_id)
@@ -236,12 +239,21 @@ class HistoryStore:
                 now = time.time() if now_wall_s is None else now_wall_s
                 deleted += db.execute("DELETE FROM diagnosis WHERE wall_time_s < ?", (now - r.max_age_s,)).rowcount
             return deleted
+        self._stored = None            # counted again when next asked
         return self._run(run)
 
     # -- reading ---------------------------------------------------------------------------
 
     def count(self) -> int:
+        """The rows in the file now (a scan of the table: milliseconds at max_rows)."""
         return int(self._run(lambda db: db.execute("SELECT COUNT(*) FROM diagnosis").fetchone()[0]))
+
+    def stored(self) -> int:
+        """The rows as this writer keeps count: counted once, then kept with its own appends and
+        counted again after each prune, so that a monitor need not scan the table at every window."""
+        if self._stored is None:
+            self._stored = self.count()
+        return self._stored
 
     def rows(self, limit: int | None = None) -> list:
         """The stored rows, oldest first; with limit, only the most recent `limit` of them."""

@@ -107,7 +107,7 @@ class HealthTracker:
         if self.store is None:
             return 0
         try:
-            return self.store.count()
+            return self.store.stored()
         except HistoryError as error:
             self.store_error = error
             return 0

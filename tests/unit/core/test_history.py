@@ -105,6 +105,22 @@ def test_retention_bounds_the_rows_and_the_age(tmp_path):
         assert store.prune(now_wall_s=now) == 6 and store.count() == 4
 
 
+def test_the_kept_row_count_follows_appends_prunes_and_reopening(tmp_path):
+    """stored() keeps the count a monitor publishes with every window without scanning the
+    table each time; it must agree with the file through appends, the retention's prunes and a
+    reopening."""
+    path = tmp_path / "a.sqlite"
+    with HistoryStore(path, Retention(max_rows=30, prune_every=7)) as store:
+        for i in range(100):
+            store.append(row(i))
+            assert store.stored() == store.count(), i
+        assert store.prune() > 0 and store.stored() == store.count() == 30
+    with HistoryStore(path) as store:
+        assert store.stored() == 30
+        store.append(row(100))
+        assert store.stored() == store.count() == 31
+
+
 def test_corrupt_store_raises_the_typed_error(tmp_path):
     path = tmp_path / "eha.sqlite"
     path.write_bytes(b"this is not a database" * 100)
