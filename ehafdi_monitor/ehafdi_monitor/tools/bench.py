@@ -244,6 +244,71 @@ def preload_histories(document: dict, directory: str, rows: int = PRELOADED_DIAG
             store.close()
 
 
+class SensorReplay:
+    """The sensor blocks of a fleet document's actuators, simulated before the run and published
+    in real time from a thread of the bench: the monitoring computer's input without the
+    simulators' work on its cores (the issue's remote electronics). Each actuator's first
+    loop_s or so of step tests is published over and over, the sample index running on: a whole
+    number of up-and-down pairs and the rest after the last, so that it ends at rest where it
+    began."""
+
+    def __init__(self, document: dict, loop_s: float = 10.0, rate_hz: float = 10_000.0):
+        from ehafdi_common.contract import SENSOR_TOPICS
+        from ehafdi_sim.core.parameters import FaultState
+        from ehafdi_sim.core.schedule import StepTestSchedule
+
+        from ..core.fleet import step_test_offsets
+
+        defaults = document["defaults"]["simulator_node"]
+        period_s = float(defaults["step_test_period_s"])
+        self.rate_hz, self.topics = rate_hz, SENSOR_TOPICS
+        self.block_n = int(round(float(defaults["block_period_s"]) * rate_hz))
+        pairs = max(1, int(round(loop_s / (2 * period_s))))
+        self.signals = {}
+        names = list(document["actuators"])
+        for k, (name, offset) in enumerate(zip(names, step_test_offsets(len(names), period_s))):
+            faults = document["actuators"][name]["simulator_node"]
+            # from the start to 0.1 s before the first step after the pairs, in whole blocks
+            loop_n = -(-int(round((offset + 2 * pairs * period_s) * rate_hz)) // self.block_n) * self.block_n
+            command = StepTestSchedule(period_s=period_s, first_step_s=0.1 + offset).commands(0, loop_n, rate_hz)
+            actuator = Actuator(faults=FaultState(faults["clogging_pct"] / 100.0, faults["gain_loss_pct"] / 100.0),
+                                sensor_rate_hz=rate_hz, noise_jack_m=defaults["noise_jack_sigma_m"],
+                                noise_spool_m=defaults["noise_spool_sigma_m"], seed=k)
+            self.signals[name] = (command, *actuator.advance(command))
+        self._stop = None
+
+    def start(self, node) -> None:
+        import threading
+
+        from ehafdi_common.contract import SENSOR_QOS
+        from ehafdi_common.sample_block_wire import serialized_sample_block
+        from ehafdi_msgs.msg import SampleBlock
+
+        publishers = {(name, topic): node.create_publisher(SampleBlock, f"/{name}/{topic}", SENSOR_QOS)
+                      for name in self.signals for topic in self.topics}
+        self._stop = threading.Event()
+
+        def run():
+            start, epoch_ns, block = time.monotonic(), time.time_ns(), 0
+            while not self._stop.is_set():
+                first = block * self.block_n
+                self._stop.wait(max(0.0, start + (first + self.block_n) / self.rate_hz - time.monotonic()))
+                stamp_ns = epoch_ns + int(round(first / self.rate_hz * 1e9))
+                for name, signals in self.signals.items():
+                    at = first % signals[0].size
+                    for topic, values in zip(self.topics, signals):
+                        publishers[(name, topic)].publish(serialized_sample_block(
+                            stamp_ns, first, 1.0 / self.rate_hz, values[at:at + self.block_n]))
+                block += 1
+        self._thread = threading.Thread(target=run, name="sensor-replay", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        if self._stop is not None:
+            self._stop.set()
+            self._thread.join(timeout=2.0)
+
+
 def _process_cpu_s(pid: int) -> float:
     """User + system CPU seconds of a process so far, from /proc (its threads included)."""
     with open(f"/proc/{pid}/stat") as f:
@@ -269,9 +334,10 @@ def _percentile(values, q: float) -> float | None:
 
 
 def _fleet_run(document: dict, groups: tuple[str, ...], seconds: float, executor: str, domain_id: int,
-               start_timeout_s: float) -> dict:
+               start_timeout_s: float, replay: SensorReplay | None = None) -> dict:
     """One real-time run of the fleet of document, one process per group of roles (e.g.
-    "feature,monitor"), and a listener here. Raw figures; bench_fleet makes the report."""
+    "feature,monitor"), and a listener here; with replay, the sensor blocks come from it instead
+    of simulator processes. Raw figures; bench_fleet makes the report."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
@@ -338,6 +404,8 @@ def _fleet_run(document: dict, groups: tuple[str, ...], seconds: float, executor
                                      QoSProfile(depth=4 * len(names) + 10, reliability=ReliabilityPolicy.RELIABLE))
         spinner = SingleThreadedExecutor(context=context)
         spinner.add_node(listener)
+        if replay is not None:
+            replay.start(listener)
 
         def spin_for(duration_s, until=lambda: False):
             end = time.monotonic() + duration_s
@@ -378,6 +446,8 @@ def _fleet_run(document: dict, groups: tuple[str, ...], seconds: float, executor
         spin_for(2.0)      # the health of the last windows, and every simulator's last status
         after = {n: dict(v) for n, v in simulator_values.items()}
     finally:
+        if replay is not None:
+            replay.stop()
         _stop(procs)
         context.try_shutdown()
     shutil.rmtree(folder, ignore_errors=True)
@@ -491,6 +561,9 @@ def bench_fleet(actuators: int, seconds: float = 30.0, block_s: float = 0.05, ex
     - deployed: the simulators (the actuator electronics) in one process, the feature and monitor
       nodes and the summary (the monitoring computer) in another: the monitoring of one actuator
       as deployed, and the latency;
+    - the monitoring on its own computer: the same monitoring process, its sensor blocks replayed
+      by the bench from a simulation made before the run (SensorReplay), so that no simulator
+      shares its cores, as the remote electronics do not;
     - the largest real-time fleet: deployed runs of search_runs other sizes, bisecting between the
       sizes that held and the CPU bound (PLANNED_UTILISATION of the machine, and of each
       single-threaded process), the largest that held.
@@ -510,6 +583,9 @@ def bench_fleet(actuators: int, seconds: float = 30.0, block_s: float = 0.05, ex
     progress(f"{actuators} actuators, deployed on two processes")
     deployed = _fleet_run(document, ("simulator", "feature,monitor,summary"), seconds, executor, domain_id,
                           start_timeout_s)
+    progress(f"{actuators} actuators, the monitoring on its own computer (sensor blocks replayed)")
+    alone = _fleet_run(document, ("feature,monitor,summary",), seconds, executor, domain_id, start_timeout_s,
+                       replay=SensorReplay(document))
     per = {role: round(100 * by_role["cpu"][role] / actuators, 3) for role in ("simulator", "feature", "monitor")}
     monitoring = 100 * deployed["cpu"]["feature,monitor,summary"] / actuators
     simulator = 100 * deployed["cpu"]["simulator"] / actuators
@@ -535,6 +611,8 @@ def bench_fleet(actuators: int, seconds: float = 30.0, block_s: float = 0.05, ex
         "actuators": actuators, "seconds": round(deployed["wall_s"], 1), "block_s": block_s, "executor": executor,
         "cpu_pct_per_actuator": {**per, "feature_and_monitor": round(per["feature"] + per["monitor"], 3),
                                  "feature_and_monitor_one_process": round(monitoring, 3),
+                                 "feature_and_monitor_own_computer": round(
+                                     100 * alone["cpu"]["feature,monitor,summary"] / actuators, 3),
                                  "simulator_deployed": round(simulator, 3)},
         "cpu_pct_target_per_actuator": {"simulator": 5.0, "feature_and_monitor": 3.0},
         "cpu_pct_one_actuator_one_process_per_node": {**per_node, "block_s": 0.01},
@@ -543,12 +621,13 @@ def bench_fleet(actuators: int, seconds: float = 30.0, block_s: float = 0.05, ex
                             "bench_listener": round(100 * max(by_role["listener_cpu"], deployed["listener_cpu"]), 1)},
         "latency_ms": _latency(deployed),
         "latency_ms_by_role": _latency(by_role),
+        "latency_ms_own_computer": _latency(alone),
         "latency_target_ms_p99": LATENCY_TARGET_MS,
-        "windows_diagnosed": deployed["diagnosed"] + by_role["diagnosed"],
-        "windows_refused": deployed["refused"] + by_role["refused"],
-        "refusal_reasons": {k: deployed["reasons"].get(k, 0) + by_role["reasons"].get(k, 0)
-                            for k in {**deployed["reasons"], **by_role["reasons"]}},
-        "diagnoses_with_wrong_levels": deployed["wrong"] + by_role["wrong"],
+        "windows_diagnosed": deployed["diagnosed"] + by_role["diagnosed"] + alone["diagnosed"],
+        "windows_refused": deployed["refused"] + by_role["refused"] + alone["refused"],
+        "refusal_reasons": {k: sum(run["reasons"].get(k, 0) for run in (deployed, by_role, alone))
+                            for k in {**deployed["reasons"], **by_role["reasons"], **alone["reasons"]}},
+        "diagnoses_with_wrong_levels": deployed["wrong"] + by_role["wrong"] + alone["wrong"],
         "real_time": {"kept": bool(deployed["real_time"] and by_role["real_time"]),
                       "achieved_factor_min": min(f for f in (deployed["min_factor"], by_role["min_factor"], 9.9)
                                                  if f is not None),
@@ -580,7 +659,7 @@ def main(argv=None) -> int:
                         help="deployed runs of other sizes to find the largest real-time fleet (0: none)")
     args = parser.parse_args(argv)
     if args.fleet is not None:
-        with tqdm(total=3 + args.fleet_search_runs, desc="ehafdi-bench --fleet", unit="run", file=sys.stderr) as bar:
+        with tqdm(total=4 + args.fleet_search_runs, desc="ehafdi-bench --fleet", unit="run", file=sys.stderr) as bar:
             runs = []
 
             def started(label):

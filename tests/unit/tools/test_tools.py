@@ -64,3 +64,21 @@ def test_bench_fleet_histories_resume_as_a_monitor_in_service(tmp_path):
             assert p.diagnoses_used == tracker.config.window     # a full window, no outliers, one segment
             assert p.segment == 0 and p.outliers == 0
             assert abs(p.damage_pct - actuator["simulator_node"][f"{fault}_pct"]) < 5 * p.damage_sigma_pct + 0.01
+
+
+def test_bench_sensor_replay_loops_from_rest_to_rest():
+    """The monitoring computer's replayed input: each actuator's loop holds whole up-and-down
+    pairs of step tests in whole blocks and ends at rest where it began, so its seam is no step."""
+    document = bench.fleet_document(8, 0.05)
+    replay = bench.SensorReplay(document, loop_s=2.0)
+    lengths = set()
+    for name, (command, jack, spool) in replay.signals.items():
+        assert command.size % replay.block_n == 0
+        changes = np.flatnonzero(np.diff(command))
+        assert changes.size == 4 and command[0] == command[-1] == 0.0, name    # two pairs
+        assert changes[0] >= 0.1 * replay.rate_hz - 1                        # rest before the first step
+        assert command.size - changes[-1] > 0.3 * replay.rate_hz             # and after the last
+        for signal, noise in ((jack, 10e-6), (spool, 1e-6)):
+            assert abs(signal[-500:].mean() - signal[:500].mean()) < noise, name
+        lengths.add(command.size)
+    assert len(lengths) > 1          # the actuators' tests spread over the period, as in the fleet
