@@ -603,3 +603,32 @@ def test_pre_serialised_sample_blocks_equal_what_rclpy_serialises():
         assert len(theirs) == len(ours)
         padding = {17, 18, 19, 40, 41, 42, 43}      # after frame_id's NUL, and before the doubles
         assert all(a == b for k, (a, b) in enumerate(zip(ours, theirs)) if k not in padding)
+
+
+def test_the_supply_pressure_has_its_own_period_and_follows_a_change_at_once(run_factory):
+    """The transducer publishes every supply_pressure_period_s of wall time whether or not
+    actuator_state is on, and a new supply pressure at once."""
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import FluidPressure
+    from ehafdi_common.contract import SUPPLY_PRESSURE
+
+    run = run_factory(state_period_s=0.0, supply_pressure_period_s=0.2)
+    readings = []
+    run.collector.create_subscription(FluidPressure, SUPPLY_PRESSURE, lambda m: readings.append((time.monotonic(), m)),
+                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    run.spin_until_samples(1000)
+    spin_for([run.executor], 2.0)
+    times = np.array([t for t, _ in readings])
+    assert readings and {m.fluid_pressure for _, m in readings} == {21.0e6}
+    gaps = np.diff(times[1:])            # the first may come before the collector matched
+    assert gaps.size >= 5 and 0.15 < np.median(gaps) < 0.3
+    assert run.node.set_parameters([Parameter("supply_pressure_mpa", value=18.0)])[0].successful
+    changed = len(readings)
+    spin_for([run.executor], 0.1)        # less than a period: the change goes out at once
+    assert [m.fluid_pressure for _, m in readings[changed:]][:1] == [18.0e6]
+    assert run.node.set_parameters([Parameter("supply_pressure_period_s", value=0.0)])[0].successful
+    spin_for([run.executor], 0.3)
+    quiet = len(readings)
+    spin_for([run.executor], 0.6)
+    assert len(readings) == quiet        # 0: no readings

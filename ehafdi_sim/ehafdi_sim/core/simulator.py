@@ -83,6 +83,9 @@ def _settings() -> dict:
                                  "use_sim_time"),
         "state_period_s": Setting(0.1, 0.0, 1.0, "s", "one actuator_state message per this much simulated time "
                                   "(0 = none); longer at high real-time factors"),
+        "supply_pressure_period_s": Setting(0.25, 0.0, 10.0, "s", "one supply_pressure reading per this much "
+                                            "wall time, and at once when the pressure changes (0 = none); the "
+                                            "monitor takes a reading up to its supply_pressure_timeout_s old"),
         "seed": Setting(0, 0, 2 ** 63 - 1, "", "random seed of the sensor noise and disturbances, read at start-up",
                         read_only=True),
     })
@@ -174,7 +177,8 @@ class SimulatorConfig:
     def active_disturbances(self) -> dict:
         """Every setting away from its default that changes the actuator or what is published."""
         quiet = {"sensor_rate_hz", "block_period_s", "step_test_period_s", "real_time_factor", "publish_clock",
-                 "state_period_s", "seed", "degradation_profile", "degradation_time_constant_h"}
+                 "state_period_s", "supply_pressure_period_s", "seed", "degradation_profile",
+                 "degradation_time_constant_h"}
         return {name: value for name, value in self.values.items()
                 if name not in quiet and value != SETTINGS[name].default}
 

@@ -10,6 +10,7 @@ heartbeat timer), so a node that is not spun, or is removed from its executor, p
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -82,7 +83,8 @@ class SimulatorNode(Node):
         self.publishers_ = {topic: self.create_publisher(SampleBlock, topic, SENSOR_QOS) for topic in SENSOR_TOPICS}
         self.state_publisher = self.create_publisher(ActuatorState, ACTUATOR_STATE, 10)
         self.pressure_publisher = self.create_publisher(FluidPressure, SUPPLY_PRESSURE, SUPPLY_PRESSURE_QOS)
-        self._pressure_message = FluidPressure()
+        self._pressure_message = FluidPressure(fluid_pressure=math.nan)
+        self._pressure_due_s = -math.inf
         self._state_message = ActuatorState()
         self.clock_publisher = self.create_publisher(ClockMsg, "/clock", 10) if self.config["publish_clock"] else None
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
@@ -224,6 +226,7 @@ class SimulatorNode(Node):
             self.publishers_[topic].publish(serialized_sample_block(stamp_ns, block.first_index, block.period_s,
                                                                     values))
         self._publish_state(block)
+        self._publish_pressure(stamp_ns)
         if self.clock_publisher is not None:
             end_ns = stamp_ns + int(round(block.command_m.size * block.period_s * 1e9))
             self.clock_publisher.publish(ClockMsg(clock=Time(nanoseconds=end_ns).to_msg()))
@@ -245,11 +248,21 @@ class SimulatorNode(Node):
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
                 self._epoch_ns + int(round(index * block.period_s * 1e9)), 10**9)
             self.state_publisher.publish(msg)
-            # The system pressure transducer, read as exact: its error is far below what moves a diagnosis.
-            pressure = self._pressure_message
-            pressure.header.stamp = msg.header.stamp
-            pressure.fluid_pressure = self.config["supply_pressure_mpa"] * 1e6
-            self.pressure_publisher.publish(pressure)
+
+    def _publish_pressure(self, stamp_ns: int) -> None:
+        """The system pressure transducer, read as exact (its error is far below what moves a
+        diagnosis): once every supply_pressure_period_s of wall time, at once after a change. Its
+        own rate, not the state's: the monitor needs a recent reading, not one per state sample."""
+        period_s = self.config["supply_pressure_period_s"]
+        pressure_pa = self.config["supply_pressure_mpa"] * 1e6
+        now = time.monotonic()
+        if period_s <= 0 or (now < self._pressure_due_s and pressure_pa == self._pressure_message.fluid_pressure):
+            return
+        self._pressure_due_s = now + period_s
+        pressure = self._pressure_message
+        pressure.header.stamp.sec, pressure.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+        pressure.fluid_pressure = pressure_pa
+        self.pressure_publisher.publish(pressure)
 
     # Diagnostics.
     def status(self, now: float | None = None):
