@@ -416,6 +416,9 @@ def test_refusals_and_changes_are_counted_on_diagnostics(run_factory):
 
 
 def test_diagnostics_are_published_with_the_achieved_factor(run_factory):
+    """The status carries the factor the stream achieved and the disturbances injected. A stream
+    that kept pace (nothing given up to overload) achieved the factor asked and is OK; one that
+    could not (a CI machine once ran it at 1.48x of 2x, 0.34 s behind) says so at WARN."""
     from diagnostic_msgs.msg import DiagnosticArray
     from helpers.ros import status_values
 
@@ -426,9 +429,15 @@ def test_diagnostics_are_published_with_the_achieved_factor(run_factory):
     mine = [s for s in statuses if s.name == "eha: simulator"]
     assert mine and mine[-1].hardware_id == "eha"
     values = status_values(mine[-1])
-    assert float(values["real_time_factor_achieved"]) == pytest.approx(REAL_TIME_FACTOR, rel=0.2)
+    achieved = float(values["real_time_factor_achieved"])
     assert "leakage_factor=100.0" in values["disturbances"] and "jack_adc_bits=12" in values["disturbances"]
-    assert mine[-1].level == b"\x00" and "injecting" in mine[-1].message
+    assert 0.0 < achieved <= 1.1 * REAL_TIME_FACTOR
+    if float(values["slowed_s"]) == 0.0 and int(values["stalls"]) == 0:
+        assert achieved == pytest.approx(REAL_TIME_FACTOR, rel=0.15)   # a backlog of up to CATCH_UP_S
+    if achieved >= 0.9 * REAL_TIME_FACTOR:
+        assert mine[-1].level == b"\x00" and f"running at {achieved:.2f}x, injecting" in mine[-1].message
+    else:
+        assert mine[-1].level == b"\x01" and f"running at {achieved:.2f}x of 2x asked" in mine[-1].message
 
 
 # --- faults grow, the world changes, the sensors misbehave ---------------------------------------
