@@ -1,5 +1,7 @@
 # Damage trends and predicted times to the thresholds of one actuator. Published latched
-# (transient_local, depth 1) after every diagnosis; the history behind it survives restarts.
+# (transient_local, depth 1) after a diagnosis: the first, then once every prognosis_period_s of
+# window time (a monitor parameter, 0: every one) and at once when a trend begins a new segment.
+# Every diagnosis goes into the trend and the history behind it, which survives restarts.
 
 std_msgs/Header header            # header.stamp: time of the prognosis (ROS clock)
 float64 t_h                       # the same time, in hours of that clock

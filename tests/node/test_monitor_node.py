@@ -326,3 +326,38 @@ def test_a_step_tolerance_the_nets_never_saw_is_refused(harness):
     assert harness.monitor.diagnoser.step_tolerance == pytest.approx(0.01)
     assert harness.monitor.set_parameters([Parameter("step_tolerance", value=0.02)])[0].successful
     assert harness.monitor.diagnoser.step_tolerance == pytest.approx(0.02)
+
+
+def test_the_prognosis_comes_once_a_period_and_every_diagnosis_with_period_zero(ros_context, model_path, table_windows,
+                                                                                tmp_path):
+    """Step tests 0.5 s apart: a health per window, a prognosis every prognosis_period_s (5 s by
+    default) of window time; set to 0, one per diagnosis."""
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from ehafdi_msgs.msg import Prognosis
+
+    h = Harness(ros_context, model_path, history_dir=str(tmp_path))
+    try:
+        prognoses = []
+        h.tester.create_subscription(Prognosis, "prognosis", prognoses.append,
+                                     QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        assert spin_until(h.executor, lambda: h.monitor.prognosis_publisher.get_subscription_count() > 0)
+
+        def feed(first, count):
+            for k in range(first, first + count):
+                msg = features_message(table_windows[0], k)
+                msg.window_start.sec, msg.window_start.nanosec = 1000 + k // 2, (k % 2) * 500_000_000
+                h.send(msg)
+            assert spin_until(h.executor, lambda: h.monitor.monitor.counters.windows_diagnosed == first + count)
+            spin_until(h.executor, lambda: False, timeout_s=0.5)
+
+        feed(0, 24)                                  # window times 1000.0 ... 1011.5 s
+        assert [round(p.t_h * 3600.0, 3) for p in prognoses] == [1000.0, 1005.0, 1010.0]
+        assert h.monitor.tracker.prognoser["clogging"].diagnoses_used == 24      # all in the trend
+        assert h.monitor.monitor.last.prognosis["clogging"].diagnoses_used == 21  # the forecast at 1010 s
+        assert h.monitor.set_parameters([Parameter("prognosis_period_s", value=0.0)])[0].successful
+        feed(24, 4)
+        assert len(prognoses) == 3 + 4
+        assert not h.monitor.set_parameters([Parameter("prognosis_period_s", value=-1.0)])[0].successful
+    finally:
+        h.close()

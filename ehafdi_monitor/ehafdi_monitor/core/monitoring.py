@@ -54,8 +54,9 @@ class Assessment:
     window: WindowInput
     window_age_s: float            # how old the window was when diagnosed (NaN without a clock)
     current: bool                  # young enough to stand for the actuator now
-    prognosis: object = None       # core.prognosis.Prognosis
+    prognosis: object = None       # core.prognosis.Prognosis: the latest forecast
     diagnose_ms: float = math.nan
+    forecast: bool = False         # prognosis was forecast with this window (else it is an earlier one)
 
 
 @dataclass
@@ -133,11 +134,12 @@ class ActuatorMonitor:
         return self.track(assessment) if track else assessment
 
     def track(self, assessment: Assessment) -> Assessment:
-        """Record a diagnosed window in the history and the prognosis; the assessment with it."""
+        """Record a diagnosed window in the history and the trend; the assessment with the latest
+        prognosis, and whether it is new (the tracker's forecast_period_s)."""
         window = assessment.window
         prognosis = self.tracker.record(assessment.diagnosis, window.window_start_s, window.window_index,
                                         self.diagnoser.model_id)
-        tracked = replace(assessment, prognosis=prognosis)
+        tracked = replace(assessment, prognosis=self.tracker.last_prognosis, forecast=prognosis is not None)
         if self.last is assessment:
             self.last = tracked
         return tracked

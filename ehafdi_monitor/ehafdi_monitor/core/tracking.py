@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .diagnosis import Diagnosis
 from .history import FaultRecord, HistoryError, HistoryRow, HistoryStore, Retention, resume
-from .prognosis import DIAGNOSED, Prognoser, Prognosis, PrognosisConfig, warm_up
+from .prognosis import DIAGNOSED, NEW_SEGMENT, Prognoser, Prognosis, PrognosisConfig, warm_up
 
 RESUME_ROWS = 1600   # rows read back at start: the prognoser keeps 400 per segment and fault
 REOPEN_EVERY = 10    # a store that could not be opened is tried again after this many diagnoses
@@ -36,11 +36,21 @@ def fault_records(diagnosis: Diagnosis, outcomes: dict | None = None, prognoser:
 
 
 class HealthTracker:
-    """Diagnoses of one actuator in, prognosis out; the history kept where a store is given."""
+    """Diagnoses of one actuator in, prognosis out; the history kept where a store is given.
 
-    def __init__(self, config: PrognosisConfig | None = None, store: HistoryStore | None = None):
+    Every diagnosis goes into the store and the trend. The prognosis is forecast from the trend
+    again for the first diagnosis, when a fault's trend begins a new segment, when the window
+    clock goes back, and once forecast_period_s of window time has passed since the last forecast
+    (0: after every diagnosis). The damage moves over hours, so a forecast per step test only
+    repeats the last one; between forecasts record() returns None and last_prognosis holds it."""
+
+    def __init__(self, config: PrognosisConfig | None = None, store: HistoryStore | None = None,
+                 forecast_period_s: float = 0.0):
         self.prognoser = Prognoser(config)
         self.store = store
+        self.forecast_period_s = forecast_period_s
+        self.last_prognosis: Prognosis | None = None
+        self._forecast_window_s = math.nan     # window time of the last forecast
         self.store_error: HistoryError | None = None
         self.resumed = 0
         self._opener = None          # how to open the store again after a failed open
@@ -48,12 +58,12 @@ class HealthTracker:
 
     @classmethod
     def for_actuator(cls, actuator: str, directory: str | None = None, retention: Retention | None = None,
-                     config: PrognosisConfig | None = None) -> "HealthTracker":
+                     config: PrognosisConfig | None = None, forecast_period_s: float = 0.0) -> "HealthTracker":
         """A tracker on the actuator's store, resumed from it. A store that cannot be opened or
         read leaves the tracker working from memory, with store_error saying why; it tries to
         open it again every REOPEN_EVERY diagnoses."""
         warm_up()
-        tracker = cls(config)
+        tracker = cls(config, forecast_period_s=forecast_period_s)
         tracker._opener = lambda: HistoryStore.for_actuator(actuator or "eha", directory,
                                                             retention=retention or Retention())
         tracker._open(resume_from_store=True)
@@ -80,8 +90,9 @@ class HealthTracker:
         return self.store.path if self.store is not None else ""
 
     def record(self, diagnosis: Diagnosis, window_time_s: float, window_index: int = 0,
-               model_id: str = "", wall_time_s: float | None = None) -> Prognosis:
-        """Take one diagnosis of a window starting at window_time_s (ROS clock seconds)."""
+               model_id: str = "", wall_time_s: float | None = None) -> Prognosis | None:
+        """Take one diagnosis of a window starting at window_time_s (ROS clock seconds); the new
+        prognosis, or None when none is due (see the class)."""
         t_h = window_time_s / 3600.0
         self._records += 1
         if self.store is None and self._opener is not None and self._records % REOPEN_EVERY == 0:
@@ -100,7 +111,12 @@ class HealthTracker:
                 self.store_error = None
             except HistoryError as error:
                 self.store_error = error
-        return self.prognoser.prognosis(now_h=t_h)
+        since_s = window_time_s - self._forecast_window_s      # NaN before the first forecast
+        if NEW_SEGMENT not in outcomes.values() and 0.0 <= since_s < self.forecast_period_s:
+            return None
+        self._forecast_window_s = window_time_s
+        self.last_prognosis = self.prognoser.prognosis(now_h=t_h)
+        return self.last_prognosis
 
     def stored(self) -> int:
         """Rows in the store, 0 when it is unavailable."""

@@ -19,7 +19,7 @@ from sensor_msgs.msg import FluidPressure
 from ehafdi_common.contract import (DIAGNOSTICS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, FEATURES, FEATURES_QOS,
                                     HEALTH, HEALTH_QOS, PROGNOSIS, PROGNOSIS_QOS, SUPPLY_PRESSURE,
                                     SUPPLY_PRESSURE_QOS, actuator_name)
-from ehafdi_common.diagnostics import diagnostic_status, publish_status, status_name
+from ehafdi_common.diagnostics import diagnostic_status, publish_statuses, status_name
 from ehafdi_common.node_runner import spin
 from ehafdi_common.parameters import ChangeCounter, declare_table, described, float_range, integer_range
 from ehafdi_msgs.msg import Health, Prognosis, StepFeatures
@@ -30,6 +30,10 @@ from ..core.monitoring import ActuatorMonitor
 from ..core.prognosis import PrognosisConfig
 from ..core.tracking import HealthTracker
 from .messages import health_message, prognosis_message, window_input
+
+# Damage moves over hours: a forecast per step test (every 0.5 s in the simulation) repeats the
+# last one, and costs as much as the diagnosis's fit.
+PROGNOSIS_PERIOD_S = 5.0
 
 PARAMETERS = {  # name: (default, descriptor)
     "model_file": ("", described("trained cascade; empty: the model shipped with ehafdi_monitor", read_only=True)),
@@ -44,6 +48,10 @@ PARAMETERS = {  # name: (default, descriptor)
     "end_of_life_pct": (15.0, float_range(1.0, 50.0, "damage that ends a fault's useful life [%]", read_only=True)),
     "eol_warn_horizon_h": (24.0, float_range(0.0, 1e6, "WARN when the 5 % bound of the time to the end of life "
                                                        "is within this [h]")),
+    "prognosis_period_s": (PROGNOSIS_PERIOD_S, float_range(
+        0.0, 86400.0, "forecast and publish the prognosis again after this much window time, and at once when "
+                      "a trend begins a new segment; every diagnosis still goes into the history and the trend; "
+                      "0: after every diagnosis [s]")),
     "supply_pressure_timeout_s": (1.0, float_range(0.01, 3600.0, "a supply_pressure reading older than this is "
                                                                  "not used: the nominal pressure is assumed [s]")),
 }
@@ -65,7 +73,8 @@ class MonitorNode(Node):
         self.actuator = actuator_name(self)
         tracker = HealthTracker.for_actuator(self.actuator, values["history_dir"] or None,
                                              Retention(max_rows=values["history_max_rows"]),
-                                             PrognosisConfig(end_of_life_pct=values["end_of_life_pct"]))
+                                             PrognosisConfig(end_of_life_pct=values["end_of_life_pct"]),
+                                             forecast_period_s=values["prognosis_period_s"])
         if tracker.store_error is not None:
             self.get_logger().error(f"diagnosis history unavailable, the prognosis runs from memory: "
                                     f"{tracker.store_error}")
@@ -107,6 +116,8 @@ class MonitorNode(Node):
                 setattr(self.monitor, p.name, p.value)
             elif p.name == "step_tolerance":
                 self.monitor.diagnoser.step_tolerance = p.value
+            elif p.name == "prognosis_period_s":
+                self.monitor.tracker.forecast_period_s = p.value
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -120,7 +131,9 @@ class MonitorNode(Node):
                 self._last_features = msg
                 self._publish_health(assessment, msg)
                 # the trend after the alarm: the health does not wait for the prognosis
-                self._publish_prognosis(self.monitor.track(assessment))
+                tracked = self.monitor.track(assessment)
+                if tracked.forecast:
+                    self._publish_prognosis(tracked)
         except Exception as error:  # never let one bad message stop the monitor; its status says so
             self.monitor.callback_error(f"window {msg.window_index}: {type(error).__name__}: {error}")
             self.get_logger().error(f"features message {msg.window_index} not diagnosed: "
@@ -174,9 +187,9 @@ class MonitorNode(Node):
                                  self.actuator)
 
     def publish_diagnostics(self) -> None:
-        for status in (self.status(), self.prognosis_status()):
-            if not publish_status(self, self.diagnostics_publisher, status):
-                self.monitor.callback_error("diagnostics not published")
+        # both statuses in one message, as diagnostic_updater publishes a node's statuses
+        if not publish_statuses(self, self.diagnostics_publisher, (self.status(), self.prognosis_status())):
+            self.monitor.callback_error("diagnostics not published")
 
     def destroy_node(self):
         monitor = getattr(self, "monitor", None)   # absent when the model was refused at start

@@ -82,3 +82,37 @@ def test_a_store_repaired_later_is_opened_again(tmp_path, monkeypatch):
     grow(tracker, [0, 1, 2, 3])
     assert tracker.store_error is None and tracker.stored() >= 1
     assert math.isfinite(tracker.prognoser.prognosis(4.0)["clogging"].damage_pct)
+
+
+def test_the_prognosis_is_forecast_once_a_period_and_at_a_new_segment_from_every_diagnosis():
+    """Step tests every 0.5 s, a forecast every 5 s of window time: every diagnosis is in the
+    trend, the forecasts are those of a tracker that forecasts after every diagnosis, and a
+    maintenance drop is forecast at once."""
+    every = HealthTracker()
+    periodic = HealthTracker(forecast_period_s=5.0)
+    forecast_at = []
+    for k in range(26):                          # 0 ... 12.5 s, 10 % of clogging
+        t = 0.5 * k
+        p = periodic.record(diagnosis(10.0 + 0.01 * k), t, k)
+        reference = every.record(diagnosis(10.0 + 0.01 * k), t, k)
+        if p is not None:
+            forecast_at.append(t)
+            assert p == reference                 # the same forecast, only fewer of them
+        assert periodic.last_prognosis is not None and periodic.last_prognosis.t_h * 3600.0 == pytest.approx(
+            forecast_at[-1])
+    assert forecast_at == [0.0, 5.0, 10.0]
+    assert periodic.prognoser["clogging"].diagnoses_used == every.prognoser["clogging"].diagnoses_used == 26
+
+    segments = periodic.prognoser["clogging"].segment
+    repaired = [periodic.record(diagnosis(0.5), 13.0 + 0.5 * k, 26 + k) for k in range(6)]   # the filter changed
+    assert periodic.prognoser["clogging"].segment == segments + 1
+    new = [k for k, p in enumerate(repaired) if p is not None]
+    assert new and new[0] < 5                     # within the period: at the segment, not at 15 s
+    assert repaired[new[0]]["clogging"].segment == segments + 1
+
+    assert periodic.record(diagnosis(0.5), 2.0, 40) is not None     # the window clock went back: forecast
+
+
+def test_a_forecast_period_of_zero_forecasts_after_every_diagnosis():
+    tracker = HealthTracker(forecast_period_s=0.0)
+    assert all(tracker.record(diagnosis(3.0), 0.5 * k, k) is not None for k in range(5))
