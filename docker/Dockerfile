@@ -13,11 +13,11 @@ ENV DEBIAN_FRONTEND=noninteractive \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1
 
-# numpy, scipy, matplotlib from apt: the ROS Python extensions in /opt/ros are built against
+# numpy, scipy, matplotlib, tqdm from apt: the ROS Python extensions in /opt/ros are built against
 # Noble's numpy 1.x and would not load under a pip numpy 2.
 RUN apt-get update \
     && apt-get install -y --no-install-recommends \
-        python3-pip python3-numpy python3-scipy python3-matplotlib python3-pytest \
+        python3-pip python3-numpy python3-scipy python3-matplotlib python3-pytest python3-tqdm \
     && rm -rf /var/lib/apt/lists/*
 
 # setuptools pinned as natively (requirements.txt; tests/cli/test_container.py checks they agree):

@@ -36,3 +36,11 @@ colcon build --symlink-install \
     ${COLCON_BUILD_EXTRA:-} \
     --cmake-args -DPython3_EXECUTABLE="$python" -DBUILD_TESTING=OFF \
     || die "colcon build failed in $ws: the error is above, the full logs are in $ws/log/latest_build/"
+
+# numba's cache now, so that a node's first start does not spend 20 s compiling
+(
+    set +u  # the ROS setup scripts read unset variables
+    # shellcheck disable=SC1091
+    source "$ws/install/setup.bash"
+    "$python" -m ehafdi_monitor.tools.compile_kernels
+) || die "the compiled kernels could not be built: the error is above"

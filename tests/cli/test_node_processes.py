@@ -14,6 +14,8 @@ import time
 
 import pytest
 
+from ehafdi_common.contract import FEATURES_QOS
+
 from cli.cli_support import MATCHED, READY, executable, live_pids_of_session, log_stamp, wait_until
 
 ONE = ("eha",)
@@ -48,8 +50,8 @@ def diagnosed_windows(namespace, ros_home, out):
 @pytest.mark.parametrize("namespaces", [ONE, TWO], ids=["one_actuator", "two_actuators"])
 def test_windows_published_before_the_monitor_is_ready_are_diagnosed(commands, listener_factory, namespaces,
                                                                      tmp_path, monkeypatch):
-    """The monitor starts only once the feature node has published windows; every one of them is
-    diagnosed, and the first diagnosis comes within one step-test period of the monitor being ready:
+    """The monitor starts only once the feature node has published windows; every one of them that
+    the feature node still keeps for a late reader (its last FEATURES_QOS.depth) is diagnosed, and the first diagnosis comes within one step-test period of the monitor being ready:
     its start-up line logged (model loaded, subscription made), its features reader matched to the
     feature node's writer (its own "matched" line) and discovered by this test over DDS, which on
     this loaded 2-core machine took 0.01-2.5 s after the start-up line."""
@@ -73,7 +75,10 @@ def test_windows_published_before_the_monitor_is_ready_are_diagnosed(commands, l
     logged = {ns: log_stamp(re.search(READY, m.output())) for ns, m in monitors.items()}
     matched = {ns: log_stamp(re.search(MATCHED, m.output())) for ns, m in monitors.items()}
     ready = {ns: max(logged[ns], matched[ns], announced[ns]) for ns in namespaces}
-    early = {ns: [m.window_index for t, m in listener.features[ns] if m.valid and t < ready[ns]] for ns in namespaces}
+    # the feature node keeps its last FEATURES_QOS.depth windows for a late reader; any before those
+    # are gone by design (a first start that compiles numba's kernels took 20 s, see build_workspace.sh)
+    before = {ns: [m for t, m in listener.features[ns] if t < ready[ns]] for ns in namespaces}
+    early = {ns: [m.window_index for m in before[ns][-FEATURES_QOS.depth:] if m.valid] for ns in namespaces}
     # then until a window published after the monitor was up has been diagnosed
     later = {ns: max(valid(ns)) + 1 for ns in namespaces}
     assert listener.spin_until(lambda: all(any(m.window_index >= later[ns] for _, m in listener.health[ns])
@@ -89,7 +94,8 @@ def test_windows_published_before_the_monitor_is_ready_are_diagnosed(commands, l
         lost = sorted(set(early[ns]) - {w for _, w in stored})
         assert not lost, f"{ns}: windows {lost} published before the monitor was ready were not diagnosed"
         first = min(t for t, _ in stored) - ready[ns]
-        print(f"{ns}: {len(early[ns])} windows published before the monitor was ready, all diagnosed; the first "
+        print(f"{ns}: {len(early[ns])} windows published before the monitor was ready "
+              f"({max(0, len(before[ns]) - FEATURES_QOS.depth)} more aged out), all diagnosed; the first "
               f"{first:.3f} s after it was ready ({min(t for t, _ in stored) - logged[ns]:.3f} s after its start-up "
               f"line; matched {matched[ns] - logged[ns]:+.3f} s and discovered {announced[ns] - logged[ns]:+.3f} s "
               f"from that line)")
