@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import faulthandler
 import os
 import signal
 import sys
@@ -16,6 +17,7 @@ from .parameters import answer_malformed_parameter_requests
 # An idle executor returns this often to look at the context; a shutdown wakes it at once anyway.
 SPIN_PERIOD_S = 1.0
 CALLBACK_ERROR_LOG_S = 5.0      # a callback that keeps failing is logged at most this often
+CLEAN_UP_TIMEOUT_S = 5.0        # a stop not over by then ends the process: status 1, stacks on stderr
 _PR_SET_PDEATHSIG = 1
 # The process that started this one, read when a node module imports this one: before the slow
 # imports (torch, numba) and the model, during which the parent may already have died.
@@ -51,9 +53,23 @@ def spin(make_node, args=None) -> int:
             code = 1
         # else: the context was shut down under us by a signal, a normal stop
     finally:
+        end_if_clean_up_hangs()
         _clean_up(node, executor)
+        clean_up_done()
         _ignore_further_interrupts()
     return code
+
+
+def end_if_clean_up_hangs(timeout_s: float = CLEAN_UP_TIMEOUT_S) -> None:
+    """End the process with status 1, every thread's stack on stderr, unless clean_up_done() comes
+    within timeout_s. Fast DDS 2.14 can deadlock while it deletes a participant: set_listener spins,
+    holding its lock and Python's GIL, for a discovery callback that waits on that lock, and the
+    process would burn a core for ever. faulthandler's watchdog is a C thread: it needs no GIL."""
+    faulthandler.dump_traceback_later(timeout_s, exit=True)
+
+
+def clean_up_done() -> None:
+    faulthandler.cancel_dump_traceback_later()
 
 
 def _spin(node, executor) -> None:

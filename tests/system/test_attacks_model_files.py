@@ -3,6 +3,8 @@ line naming the file and why, and exits 1 without a traceback; the feature node 
 normalisation and says so on /diagnostics."""
 import json
 import math
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -71,15 +73,25 @@ def test_the_monitor_refuses_every_tampered_model_and_exits_1(ros_domain_id, tam
     # all at once: start-up is mostly imports, and the refusals do not depend on each other
     started = time.monotonic()
     tampered = {what: tampered[what] for what in THROUGH_THE_PROCESS}
+    # faulthandler: a process that does not exit is made to print where each of its threads is
+    env = dict(os.environ, PYTHONFAULTHANDLER="1")
     runs = {what: subprocess.Popen([sys.executable, executable("monitor_node"), "--ros-args", "-p",
-                                    f"model_file:={path}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                    f"model_file:={path}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                   env=env)
             for what, (path, _) in tampered.items()}
+    done, hung = {}, {}
     try:
-        done = {what: p.communicate(timeout=90) for what, p in runs.items()}
+        for what, p in runs.items():
+            try:
+                done[what] = p.communicate(timeout=max(1.0, started + 90 - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.send_signal(signal.SIGABRT)
+                hung[what] = p.communicate(timeout=20)[1].split("\nExtension modules:")[0][-4000:]
     finally:
         for p in runs.values():
             if p.poll() is None:
                 p.kill()
+    assert not hung, "\n".join(f"{what}: still running after 90 s; at SIGABRT:\n{err}" for what, err in hung.items())
     for what, (path, reason) in tampered.items():
         out, err = done[what]
         lines = [line for line in (out + err).splitlines() if line.strip()]

@@ -30,6 +30,7 @@ from rclpy.signals import SignalHandlerOptions
 from ehafdi_common.contract import (DIAGNOSTICS, DIAGNOSTICS_PERIOD_S, FLEET_DIAGNOSTICS_DEPTH_PER_ACTUATOR,
                                     FLEET_HEALTH, FLEET_HEALTH_QOS)
 from ehafdi_common.diagnostics import status_name
+from ehafdi_common.node_runner import CLEAN_UP_TIMEOUT_S, clean_up_done, end_if_clean_up_hangs
 from ehafdi_common.parameters import declare_table, described, float_range
 from ehafdi_msgs.msg import FleetHealth
 
@@ -39,6 +40,7 @@ from ..core.fleet import (LEVEL_NAMES, NODES, FleetError, FleetSpec, FleetSummar
 ROLES = ("simulator", "feature", "monitor", "summary")
 ROLE_NODES = {"simulator": "simulator_node", "feature": "feature_node", "monitor": "monitor_node"}
 EXECUTORS = ("events", "single")
+CLEAN_UP_PER_NODE_S = 0.2      # more time for a fleet's stop, per node, before it counts as hung
 STATUS_TIMEOUT_S = 3.0 * DIAGNOSTICS_PERIOD_S    # three missed statuses: the monitor or its link is gone
 
 # Fast DDS writers send a heartbeat every 3 s by default, and a reader asks again for a lost sample
@@ -55,6 +57,7 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 </profiles>
 """
 DDS_PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
+OK_CHECK_S = 0.2          # how often the spin loop looks for a shutdown of the context
 
 SUMMARY_PARAMETERS = {  # name: (default, descriptor)
     "actuators": ([""], described("the fleet's actuators (namespaces); [''] : every actuator heard",
@@ -314,16 +317,28 @@ def _run(spec, roles, executor_kind, quiet, duration_s, ros_argv, stop) -> int:
     deadline = math.inf if duration_s is None else started + duration_s
     try:
         next_due = fleet.add_due(executor, 0.0)
-        while rclpy.ok() and not stop.is_set() and time.monotonic() < deadline:
-            timeout = 0.2 if next_due is None else min(0.2, max(0.0, started + next_due - time.monotonic()))
+        ok_checked = -math.inf
+        while not stop.is_set():
+            now = time.monotonic()
+            if now >= deadline:
+                break
+            # spin_once runs one callback: the context's lock, taken per callback, cost 4 % of a
+            # feature process, so the shutdown is looked for every OK_CHECK_S instead
+            if now - ok_checked >= OK_CHECK_S:
+                if not rclpy.ok():
+                    break
+                ok_checked = now
+            timeout = OK_CHECK_S if next_due is None else min(OK_CHECK_S, max(0.0, started + next_due - now))
             executor.spin_once(timeout_sec=timeout)
             if next_due is not None:
                 next_due = fleet.add_due(executor, time.monotonic() - started)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        end_if_clean_up_hangs(CLEAN_UP_TIMEOUT_S + CLEAN_UP_PER_NODE_S * len(fleet.nodes))
         fleet.destroy()
         rclpy.try_shutdown()
+        clean_up_done()
     return 0
 
 

@@ -1,0 +1,54 @@
+"""node_runner.spin's stop (ehafdi_common/node_runner.py), in a process of its own over real DDS:
+a clean-up that hangs (as Fast DDS 2.14's participant deletion can) ends the process with status 1
+and the stacks on stderr, instead of leaving it running for ever."""
+import signal
+import subprocess
+import sys
+import time
+
+# A node whose clean-up never returns; spin() must end the process anyway.
+HANGING_NODE = """
+import time
+from rclpy.node import Node
+from ehafdi_common import node_runner
+
+class HangingNode(Node):
+    def __init__(self):
+        super().__init__("hanging_node")
+        self.create_timer(0.1, lambda: print("spinning", flush=True))
+
+    def destroy_node(self):
+        time.sleep(600)
+
+node_runner.spin(HangingNode)
+"""
+
+
+def test_a_clean_up_that_hangs_ends_the_process_with_status_1_and_its_stacks(ros_domain_id):
+    from ehafdi_common.node_runner import CLEAN_UP_TIMEOUT_S
+
+    process = subprocess.Popen([sys.executable, "-c", HANGING_NODE], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        assert process.stdout.readline().strip() == "spinning"
+        process.send_signal(signal.SIGINT)
+        sent = time.monotonic()
+        code = process.wait(timeout=CLEAN_UP_TIMEOUT_S + 20)
+        waited = time.monotonic() - sent
+    finally:
+        if process.poll() is None:
+            process.kill()
+    err = process.stderr.read()
+    assert code == 1, err[-2000:]
+    assert CLEAN_UP_TIMEOUT_S - 0.5 <= waited < CLEAN_UP_TIMEOUT_S + 10, waited
+    assert "Timeout" in err and "destroy_node" in err, err[-2000:]
+
+
+def test_a_clean_up_that_ends_leaves_the_watchdog_disarmed(ros_domain_id):
+    """spin() returns in the process that called it (a test, a tool) and that process lives on."""
+    script = ("import time\nfrom ehafdi_common import node_runner\n"
+              "def refused():\n    raise RuntimeError('no model')\n"
+              "print(node_runner.spin(refused), flush=True)\n"
+              f"time.sleep(node_runner.CLEAN_UP_TIMEOUT_S + 2)\nprint('alive', flush=True)\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout.split() == ["1", "alive"], (done.stdout, done.stderr[-2000:])
