@@ -5,7 +5,8 @@ defaults:
   simulator_node:
     noise_jack_sigma_m: 10.0e-6     # the paper's noisy case (Table III)
     noise_spool_sigma_m: 1.0e-6
-    block_period_s: 0.05            # 50 ms blocks: a fifth of the callbacks of 10 ms ones, for the same samples
+    block_period_s: 0.1             # 100 ms blocks: a tenth of the messages of 10 ms ones, for the same samples;
+                                    # on the monitoring computer each message costs more than its samples
     step_test_period_s: 0.5
   monitor_node:
     stale_timeout_s: 3.0

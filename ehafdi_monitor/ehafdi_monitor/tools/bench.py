@@ -27,6 +27,7 @@ SECTIONS = ("simulation", "diagnosis", "ros")
 FLEET_CASES = ((0.0, 0.0), (7.0, 0.0), (0.0, 12.0), (17.0, 0.0), (2.0, 7.0), (12.0, 17.0))
 FLEET_NOISE_M = (10e-6, 1e-6)
 FLEET_ROLES = ("simulator", "feature", "monitor", "summary")
+FLEET_BLOCK_S = 0.1       # the sensor blocks of config/fleet.yaml
 LATENCY_TARGET_MS = 20.0
 # Diagnoses in each actuator's history before a fleet run: the prognoser's full window (400) and
 # then some, as after hours of service, so the run measures its steady state, not its first minute.
@@ -344,6 +345,7 @@ def _fleet_run(document: dict, groups: tuple[str, ...], seconds: float, executor
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
 
     import yaml
 
@@ -377,7 +379,7 @@ def _fleet_run(document: dict, groups: tuple[str, ...], seconds: float, executor
         listener = Node("bench_fleet_listener", context=context)
         stamp = lambda t: t.sec + t.nanosec * 1e-9  # noqa: E731
 
-        def on_features(name, m):
+        def read_features(name, m):
             closed[(name, m.window_index)] = stamp(m.header.stamp)
             window_end[(name, m.window_index)] = stamp(m.window_end)
             if not m.valid:
@@ -396,9 +398,12 @@ def _fleet_run(document: dict, groups: tuple[str, ...], seconds: float, executor
                 if status.name == f"{status.hardware_id}: simulator":
                     simulator_values[status.hardware_id] = {kv.key: kv.value for kv in status.values}
 
+        # The features (35 kB a window) are kept as bytes and read after the run, so that the
+        # bench does not convert them on the cores it measures.
+        features_bytes = []
         for name in names:
             listener.create_subscription(StepFeatures, f"/{name}/{FEATURES}",
-                                         lambda m, n=name: on_features(n, m), FEATURES_QOS)
+                                         lambda data, n=name: features_bytes.append((n, data)), FEATURES_QOS, raw=True)
             listener.create_subscription(Health, f"/{name}/{HEALTH}", lambda m, n=name: on_health(n, m), HEALTH_QOS)
         listener.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics,
                                      QoSProfile(depth=4 * len(names) + 10, reliability=ReliabilityPolicy.RELIABLE))
@@ -451,6 +456,8 @@ def _fleet_run(document: dict, groups: tuple[str, ...], seconds: float, executor
         _stop(procs)
         context.try_shutdown()
     shutil.rmtree(folder, ignore_errors=True)
+    for name, data in features_bytes:
+        read_features(name, deserialize_message(data, StepFeatures))
 
     windows = [k for k, t in closed.items() if ros0 <= t <= ros1]
     diagnosed = [k for k in windows if k in published]
@@ -550,7 +557,7 @@ def _holds(run: dict) -> bool:
     return bool(run["real_time"] and not run["wrong"] and p99 is not None and p99 < LATENCY_TARGET_MS)
 
 
-def bench_fleet(actuators: int, seconds: float = 30.0, block_s: float = 0.05, executor: str = "events",
+def bench_fleet(actuators: int, seconds: float = 30.0, block_s: float = FLEET_BLOCK_S, executor: str = "events",
                 domain_id: int = 86, start_timeout_s: float = 180.0, monitor: dict | None = None,
                 search_runs: int = 3, search_seconds: float = 15.0, progress=None) -> dict:
     """N actuators in real time over Fast DDS:
@@ -652,8 +659,8 @@ def main(argv=None) -> int:
     parser.add_argument("--fleet", metavar="N", type=positive_int,
                         help="only the fleet run: N actuators, one process per role, real time")
     parser.add_argument("--fleet-seconds", type=positive_float, default=30.0, help="measured length of the fleet run")
-    parser.add_argument("--fleet-block-s", type=positive_float, default=0.05,
-                        help="sensor block length of the fleet run")
+    parser.add_argument("--fleet-block-s", type=positive_float, default=FLEET_BLOCK_S,
+                        help=f"sensor block length of the fleet run (default {FLEET_BLOCK_S:g} s, as config/fleet.yaml)")
     parser.add_argument("--fleet-executor", choices=("events", "single"), default="events")
     parser.add_argument("--fleet-search-runs", type=non_negative_int, default=3,
                         help="deployed runs of other sizes to find the largest real-time fleet (0: none)")

@@ -82,3 +82,14 @@ def test_bench_sensor_replay_loops_from_rest_to_rest():
             assert abs(signal[-500:].mean() - signal[:500].mean()) < noise, name
         lengths.add(command.size)
     assert len(lengths) > 1          # the actuators' tests spread over the period, as in the fleet
+
+
+def test_the_bench_fleet_has_the_shipped_fleet_file_s_blocks():
+    """The bench measures the deployment config/fleet.yaml ships: its sensor blocks."""
+    from pathlib import Path
+    from ehafdi_monitor.core.fleet import load_fleet_file
+
+    shipped = Path(__file__).resolve().parents[3] / "ehafdi_monitor" / "config" / "fleet.yaml"
+    defaults = load_fleet_file(str(shipped)).actuators[0]
+    document = bench.fleet_document(2, bench.FLEET_BLOCK_S)["defaults"]
+    assert defaults.of("simulator_node")["block_period_s"] == document["simulator_node"]["block_period_s"]
