@@ -226,10 +226,10 @@ def test_a_parameter_of_unknown_type_does_not_kill_the_node(ros_context):
         fuzzer = Fuzzer(observer, "feature_node")
         assert fuzzer.ready(30), process.stderr_tail()
         bad = SetParameters.Request(parameters=[Parameter(name="input_timeout_s", value=value(99, None))])
-        future = fuzzer.clients["set"].call_async(bad)
-        observer.spin_until(future.done, 3)
+        # the reply within the 10 s of every other call here: 3 s was missed once in a loaded CI run
+        result = fuzzer.call("set", bad)
         assert process.alive(), process.stderr_tail()
-        assert future.done() and not future.result().results[0].successful
+        assert not result.results[0].successful
     finally:
         observer.close()
         stop_all([process])
