@@ -129,6 +129,43 @@ def test_an_actuator_whose_stream_stops_turns_stale_in_the_summary(ros_context, 
     assert (summary.worst_actuator, summary.worst_level) == ("spoiler", FleetHealth.STALE)
 
 
+def test_a_fleet_process_publishes_all_its_statuses_in_one_message_a_period(ros_context, fleet_executor, tmp_path):
+    """Three actuators' simulator, feature and monitor nodes on one executor: one DiagnosticArray
+    a period carries every node's statuses (3 + 3 + 2 x 3), not one message per node; the
+    monitor's other periodic work goes on with it: a health gone stale is published again, not
+    current."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
+
+    from ehafdi_common.contract import HEALTH, HEALTH_QOS
+    from ehafdi_monitor.core.fleet import parse_fleet
+    from ehafdi_monitor.nodes.fleet import build_fleet
+    from ehafdi_msgs.msg import Health
+
+    executor, made = fleet_executor
+    fleet = build_fleet(parse_fleet(fleet_document(tmp_path, monitor={"stale_timeout_s": 1.0})),
+                        roles=("simulator", "feature", "monitor"), context=ros_context)
+    listener = Node("diagnostics_listener", context=ros_context)
+    arrays, health = [], []
+    listener.create_subscription(DiagnosticArray, "/diagnostics", lambda m: arrays.append((time.monotonic(), m)), 100)
+    listener.create_subscription(Health, f"/spoiler/{HEALTH}", health.append, HEALTH_QOS)
+    made.extend([*fleet.nodes, listener])
+    executor.add_node(listener)
+    fleet.add_all(executor)
+    names = {f"{a}{what}" for a in FAULTS
+             for what in (": simulator", "/feature_node: sensor input", ": EHA health", ": EHA prognosis")}
+    assert spin_until(executor, lambda: sum(1 for _, m in arrays if {s.name for s in m.status} == names) >= 3)
+    first = next(k for k, (_, m) in enumerate(arrays) if {s.name for s in m.status} == names)
+    later = arrays[first:]
+    assert all(len(m.status) == len(names) == 12 for _, m in later)
+    gaps = [b - a for (a, _), (b, _) in zip(later, later[1:])]
+    assert all(0.7 < gap < 1.3 for gap in gaps), gaps            # one message a period, not one per node
+    assert spin_until(executor, lambda: any(h.current for h in health))
+    spoiler = next(n for n in fleet.nodes if n.get_namespace() == "/spoiler" and n.get_name() == "simulator_node")
+    executor.remove_node(spoiler)          # its sensor stream stops
+    assert spin_until(executor, lambda: not health[-1].current, timeout_s=5.0)
+
+
 def _stack(*arguments, env=None):
     return subprocess.Popen([sys.executable, "-m", "ehafdi_monitor.nodes.stack", *arguments], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

@@ -22,7 +22,7 @@ from rclpy.node import Node
 
 from ehafdi_common.contract import (DIAGNOSTICS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, FEATURES, FEATURES_QOS,
                                     SENSOR_QOS, SENSOR_TOPICS, actuator_name)
-from ehafdi_common.diagnostics import diagnostic_status, publish_status, status_name
+from ehafdi_common.diagnostics import diagnostic_status, publish_statuses, status_name
 from ehafdi_common.node_runner import spin
 from ehafdi_common.parameters import ChangeCounter, declare_table, described, float_range
 from ehafdi_common.sample_block_wire import WireError, parse_sample_block, serialized_sample_block
@@ -110,7 +110,7 @@ class FeatureNode(Node):
         self._last_block_monotonic: float | None = None
         self._started_monotonic = time.monotonic()
         self._recent_problems = RecentCounts(PROBLEM_MEMORY_S, self._started_monotonic, self._problem_counts())
-        self.timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self.publish_diagnostics,
+        self.diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self.publish_diagnostics,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _load_nominal(self, path: str) -> tuple[np.ndarray | None, str]:
@@ -259,8 +259,12 @@ class FeatureNode(Node):
         name = status_name(f"{self.actuator}/feature_node" if self.actuator else "feature_node", "sensor input")
         return diagnostic_status(report, name, self.actuator)
 
+    def on_diagnostics_period(self) -> list:
+        """The statuses to publish this diagnostics period (ehafdi_common.diagnostics.share_diagnostics)."""
+        return [self.status()]
+
     def publish_diagnostics(self) -> None:
-        if not publish_status(self, self.diagnostics_publisher, self.status()):
+        if not publish_statuses(self, self.diagnostics_publisher, self.on_diagnostics_period()):
             self.callback_errors += 1
 
 

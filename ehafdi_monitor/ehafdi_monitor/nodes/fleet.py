@@ -29,7 +29,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from ehafdi_common.contract import (DIAGNOSTICS, DIAGNOSTICS_PERIOD_S, FLEET_DIAGNOSTICS_DEPTH_PER_ACTUATOR,
                                     FLEET_HEALTH, FLEET_HEALTH_QOS)
-from ehafdi_common.diagnostics import status_name
+from ehafdi_common.diagnostics import share_diagnostics, status_name
 from ehafdi_common.node_runner import CLEAN_UP_TIMEOUT_S, clean_up_done, end_if_clean_up_hangs
 from ehafdi_common.parameters import declare_table, described, float_range
 from ehafdi_msgs.msg import FleetHealth
@@ -202,7 +202,8 @@ class Fleet:
 
 
 def build_fleet(spec: FleetSpec, roles=ROLES, context=None, on_summary=None) -> Fleet:
-    """The nodes of every actuator of the fleet for these roles, and the summary node; the
+    """The nodes of every actuator of the fleet for these roles, a <roles>_diagnostics node that
+    publishes all their statuses in one DiagnosticArray a period, and the summary node; the
     simulators' start times spread over their step-test period if spec.stagger_step_tests."""
     classes = _node_classes() if set(roles) & set(ROLE_NODES) else {}
     nodes, start_after_s = [], {}
@@ -221,6 +222,12 @@ def build_fleet(spec: FleetSpec, roles=ROLES, context=None, on_summary=None) -> 
                     values = {name: default for name, (default, _) in table.items()} | actuator.of(node_name)
                     period_wall_s = values["step_test_period_s"] / values["real_time_factor"]
                     start_after_s[simulator] = step_test_offsets(len(simulators), period_wall_s)[k]
+        members = list(nodes)
+        if members:     # every actuator node's statuses in one message a period (share_diagnostics)
+            role_names = "_".join(r for r in ROLES if r in roles and r in ROLE_NODES)
+            host = Node(f"{role_names}_diagnostics", context=context)
+            nodes.append(host)
+            share_diagnostics(host, members)
         if "summary" in roles:
             nodes.append(FleetSummaryNode(spec.names, on_summary=on_summary, context=context))
     except Exception:

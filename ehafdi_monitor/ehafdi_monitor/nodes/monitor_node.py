@@ -93,7 +93,8 @@ class MonitorNode(Node):
         self.create_subscription(FluidPressure, SUPPLY_PRESSURE, self._on_supply_pressure, SUPPLY_PRESSURE_QOS)
         self._last_features: StepFeatures | None = None     # of the last diagnosis, for its republication
         # wall-clock pacing: diagnostics keep coming (STALE) even if a simulated clock stops
-        self.timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self.publish_diagnostics,
+                                                   clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"model {self.model_id} from {self.model_path}; trained step "
                                f"{diagnoser.step_m:g} m; history {tracker.history_text()}, "
                                f"{tracker.resumed} diagnoses resumed")
@@ -163,16 +164,19 @@ class MonitorNode(Node):
 
     # ---- diagnostics -------------------------------------------------------------------------
 
-    def _tick(self) -> None:
+    def on_diagnostics_period(self) -> list:
+        """Once a diagnostics period: a health gone stale is published again, as STALE; the two
+        statuses to publish (ehafdi_common.diagnostics.share_diagnostics)."""
         try:
             stale = self.monitor.health_to_republish(time.monotonic())
             if stale is not None and self._last_features is not None:
                 health = health_message(stale, self.model_id, self._last_features)
                 health.header.stamp = self.get_clock().now().to_msg()
                 self.health_publisher.publish(health)
-            self.publish_diagnostics()
+            return [self.status(), self.prognosis_status()]
         except Exception as error:  # noqa: BLE001 - counted and shown; the timer keeps running
             self.monitor.callback_error(f"diagnostics: {type(error).__name__}: {error}")
+            return []
 
     def status(self):
         """The actuator's health status now: OK / WARN / ERROR from the last current diagnosis, or STALE."""
@@ -188,7 +192,7 @@ class MonitorNode(Node):
 
     def publish_diagnostics(self) -> None:
         # both statuses in one message, as diagnostic_updater publishes a node's statuses
-        if not publish_statuses(self, self.diagnostics_publisher, (self.status(), self.prognosis_status())):
+        if not publish_statuses(self, self.diagnostics_publisher, self.on_diagnostics_period()):
             self.monitor.callback_error("diagnostics not published")
 
     def destroy_node(self):

@@ -27,7 +27,7 @@ from std_msgs.msg import Float64
 from diagnostic_msgs.msg import DiagnosticArray
 from ehafdi_common.contract import (ACTUATOR_STATE, DIAGNOSTICS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, CMD_POSITION,
                                     SENSOR_QOS, SENSOR_TOPICS, SUPPLY_PRESSURE, SUPPLY_PRESSURE_QOS, actuator_name)
-from ehafdi_common.diagnostics import diagnostic_status, publish_status, status_name
+from ehafdi_common.diagnostics import diagnostic_status, publish_statuses, status_name
 from ehafdi_common.node_runner import spin
 from ehafdi_common.parameters import declare_table, described, float_range, integer_range
 from ehafdi_msgs.msg import ActuatorState, SampleBlock
@@ -90,7 +90,7 @@ class SimulatorNode(Node):
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.create_subscription(Float64, CMD_POSITION, self._on_position_command, 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self.publish_diagnostics, clock=steady)
+        self.diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self.publish_diagnostics, clock=steady)
         self._heartbeat_s = None
         self.create_timer(HEARTBEAT_S, self._heartbeat, clock=steady)
         # Stamps count from this epoch: zero when we own /clock, the node's time at the first block otherwise.
@@ -280,10 +280,13 @@ class SimulatorNode(Node):
                 last_refusal_s=self._last_refusal_s, config=self.config, damage_pct=stream.damage_pct(),
                 sim_time_s=stream.sim_time_s, running=p.started, failure=self.failure)
 
-    def publish_diagnostics(self) -> None:
+    def on_diagnostics_period(self) -> list:
+        """The statuses to publish this diagnostics period (ehafdi_common.diagnostics.share_diagnostics)."""
         name = actuator_name(self)
-        publish_status(self, self.diagnostics_publisher,
-                       diagnostic_status(self.status(), status_name(name, "simulator"), name))
+        return [diagnostic_status(self.status(), status_name(name, "simulator"), name)]
+
+    def publish_diagnostics(self) -> None:
+        publish_statuses(self, self.diagnostics_publisher, self.on_diagnostics_period())
 
     def destroy_node(self):
         self._stop.set()
