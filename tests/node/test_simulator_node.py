@@ -1,5 +1,6 @@
 """Simulator node: step-test timing and blocks, live parameter changes, refusals, batch agreement,
 the clock and pacing, diagnostics, disturbances, and the executable's shutdown."""
+import re
 import time
 
 import numpy as np
@@ -434,10 +435,12 @@ def test_diagnostics_are_published_with_the_achieved_factor(run_factory):
     assert 0.0 < achieved <= 1.1 * REAL_TIME_FACTOR
     if float(values["slowed_s"]) == 0.0 and int(values["stalls"]) == 0:
         assert achieved == pytest.approx(REAL_TIME_FACTOR, rel=0.15)   # a backlog of up to CATCH_UP_S
+    said = re.search(r"running at ([0-9.]+)x", mine[-1].message)
+    assert said and float(said.group(1)) == pytest.approx(achieved, abs=0.0051)   # 2 decimals there, 3 here
     if achieved >= 0.9 * REAL_TIME_FACTOR:
-        assert mine[-1].level == b"\x00" and f"running at {achieved:.2f}x, injecting" in mine[-1].message
+        assert mine[-1].level == b"\x00" and "x, injecting" in mine[-1].message
     else:
-        assert mine[-1].level == b"\x01" and f"running at {achieved:.2f}x of 2x asked" in mine[-1].message
+        assert mine[-1].level == b"\x01" and "x of 2x asked" in mine[-1].message
 
 
 # --- faults grow, the world changes, the sensors misbehave ---------------------------------------

@@ -105,11 +105,15 @@ class Pacer:
 
     def achieved_factor(self, wall_s: float) -> float | None:
         """Simulated seconds published per wall second over the last ACHIEVED_WINDOW_S; None
-        until a quarter of that window has passed."""
+        until a quarter of that window has passed.
+
+        The span ends at the last publish while the next block is not yet due: read between two
+        blocks, a stream on time would otherwise lose up to a block in the span (5 % for 100 ms
+        blocks over 2 s). A stream late by more than a block counts its lateness."""
         if not self._history:
             return None
         wall0, sim0 = self._history[0]
-        span = wall_s - wall0
+        span = max(self._history[-1][0], wall_s - self.block_s / self.real_time_factor) - wall0
         if span < 0.25 * ACHIEVED_WINDOW_S:
             return None
         return (self.published_s - sim0) / span

@@ -13,7 +13,8 @@ def run(pacer, wall_times, sim=0.0):
     for wall in wall_times:
         tick = pacer.tick(wall, sim)
         sim += tick.skipped_s + tick.blocks * pacer.block_s
-        pacer.published(wall, tick.blocks * pacer.block_s)
+        if tick.blocks:      # as the simulator node does
+            pacer.published(wall, tick.blocks * pacer.block_s)
         ticks.append(tick)
     return sim, ticks
 
@@ -26,6 +27,24 @@ def test_a_block_is_published_once_its_end_is_due():
     sim, _ = run(pacer, [100.0 + 0.01 * k for k in range(2, 301)], sim=0.01)
     assert sim == pytest.approx(3.0)
     assert pacer.achieved_factor(103.0) == pytest.approx(1.0, rel=0.01)
+
+
+@pytest.mark.parametrize("read_after_s", [0.0, 0.05, 0.099])
+def test_a_stream_on_time_reads_its_factor_between_blocks(read_after_s):
+    """100 ms blocks at 1x, ticks every 10 ms: read at any moment before the next block is due,
+    the factor is the one kept, not short by the part of a block not yet due."""
+    pacer = Pacer(1.0, 0.1)
+    walls = [0.01 * k for k in range(501)]
+    _, ticks = run(pacer, walls)
+    last = max(w for w, t in zip(walls, ticks) if t.blocks)
+    assert pacer.achieved_factor(last + read_after_s) == pytest.approx(1.0, abs=0.006)
+
+
+def test_a_stream_that_stops_publishing_reads_a_falling_factor():
+    pacer = Pacer(1.0, 0.1)
+    run(pacer, [0.01 * k for k in range(501)])
+    assert pacer.achieved_factor(5.0 + 0.5) == pytest.approx(2.0 / 2.4, rel=0.02)   # 0.4 s overdue
+    assert pacer.achieved_factor(5.0 + 1.1) < 0.7
 
 
 def test_a_late_tick_is_caught_up_in_bursts_without_a_gap():
