@@ -551,6 +551,16 @@ def _latency(run: dict) -> dict:
                for q in (50, 99)}}
 
 
+def ratios_to_one_process_per_node(per_actuator: dict, per_node: dict) -> dict:
+    """The fleet's CPU per actuator over that of one actuator as `ros2 run` starts it, both from
+    the same run: what hosting a fleet saves, read apart from the speed of the hour (this shared
+    machine's moves by up to 2x)."""
+    alone = per_node["feature"] + per_node["monitor"]
+    return {"simulator": round(per_actuator["simulator"] / per_node["simulator"], 3),
+            "feature_and_monitor": round(per_actuator["feature_and_monitor"] / alone, 3),
+            "feature_and_monitor_own_computer": round(per_actuator["feature_and_monitor_own_computer"] / alone, 3)}
+
+
 def _holds(run: dict) -> bool:
     """A real-time fleet: the simulators kept time, every diagnosis right, window-to-health p99 on target."""
     p99 = _percentile(run["latency_ms"], 99)
@@ -614,15 +624,17 @@ def bench_fleet(actuators: int, seconds: float = 30.0, block_s: float = FLEET_BL
                          search_seconds, executor, domain_id, start_timeout_s)
         tried[n] = run
         held, failed = (n, failed) if _holds(run) else (held, n)
+    per_actuator = {**per, "feature_and_monitor": round(per["feature"] + per["monitor"], 3),
+                    "feature_and_monitor_one_process": round(monitoring, 3),
+                    "feature_and_monitor_own_computer": round(100 * alone["cpu"]["feature,monitor,summary"] / actuators,
+                                                              3),
+                    "simulator_deployed": round(simulator, 3)}
     return {
         "actuators": actuators, "seconds": round(deployed["wall_s"], 1), "block_s": block_s, "executor": executor,
-        "cpu_pct_per_actuator": {**per, "feature_and_monitor": round(per["feature"] + per["monitor"], 3),
-                                 "feature_and_monitor_one_process": round(monitoring, 3),
-                                 "feature_and_monitor_own_computer": round(
-                                     100 * alone["cpu"]["feature,monitor,summary"] / actuators, 3),
-                                 "simulator_deployed": round(simulator, 3)},
+        "cpu_pct_per_actuator": per_actuator,
         "cpu_pct_target_per_actuator": {"simulator": 5.0, "feature_and_monitor": 3.0},
         "cpu_pct_one_actuator_one_process_per_node": {**per_node, "block_s": 0.01},
+        "cpu_ratio_to_one_process_per_node": ratios_to_one_process_per_node(per_actuator, per_node),
         "cpu_pct_process": {"by_role": {g: round(100 * c, 1) for g, c in by_role["cpu"].items()},
                             "deployed": {g: round(100 * c, 1) for g, c in deployed["cpu"].items()},
                             "bench_listener": round(100 * max(by_role["listener_cpu"], deployed["listener_cpu"]), 1)},

@@ -50,6 +50,13 @@ def test_bench_simulation_section_reports_ratios():
     assert figures["batch_speedup_vs_baseline"] > 1
 
 
+def test_bench_fleet_ratios_divide_by_one_actuator_in_a_process_per_node():
+    fleet = {"simulator": 2.0, "feature_and_monitor": 2.4, "feature_and_monitor_own_computer": 1.8}
+    per_node = {"simulator": 5.0, "feature": 4.8, "monitor": 1.2}
+    assert bench.ratios_to_one_process_per_node(fleet, per_node) == {
+        "simulator": 0.4, "feature_and_monitor": 0.4, "feature_and_monitor_own_computer": 0.3}
+
+
 def test_bench_fleet_histories_resume_as_a_monitor_in_service(tmp_path):
     from ehafdi_monitor.core.tracking import HealthTracker
 
