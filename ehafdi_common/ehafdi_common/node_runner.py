@@ -30,8 +30,9 @@ def spin(make_node, args=None) -> int:
 
     A signal may arrive at any moment: while the node is being built, while a callback runs (its
     publish then fails on the context the signal shut down), or during the clean-up itself (a
-    second Ctrl-C). Each is a normal stop, and the clean-up always runs to its end, because a
-    process that leaves DDS half torn down can hang at exit.
+    second Ctrl-C: a terminal and `ros2 launch` both send one). Each is a normal stop, and the
+    clean-up always runs to its end, because a process that leaves DDS half torn down can hang at
+    exit: once it begins, Ctrl-C is ignored (SIGTERM and the watchdog still end a clean-up that hangs).
     """
     rclpy.init(args=args)
     stop_with_parent()
@@ -53,10 +54,12 @@ def spin(make_node, args=None) -> int:
             code = 1
         # else: the context was shut down under us by a signal, a normal stop
     finally:
+        # first: a Ctrl-C raised anywhere in the clean-up, even in clean_up_done() after rclpy's
+        # shutdown gave SIGINT back to Python, killed nodes under ros2 launch with status -2
+        _ignore_further_interrupts()
         end_if_clean_up_hangs()
         _clean_up(node, executor)
         clean_up_done()
-        _ignore_further_interrupts()
     return code
 
 
@@ -107,9 +110,9 @@ def stop_with_parent() -> None:
 
 
 def _ignore_further_interrupts() -> None:
-    """The node is stopped and only the interpreter's exit remains: a second Ctrl-C (a terminal and
-    `ros2 launch` both send one) would kill it with SIGINT's default action and an error status.
-    SIGTERM still ends a process whose exit hangs."""
+    """The node is stopping: a further Ctrl-C would raise KeyboardInterrupt wherever the clean-up
+    is, or kill the exit with SIGINT's default action and an error status. Python's table then
+    says ignore, which holds also after rclpy's shutdown restores Python's own handler."""
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     except ValueError:      # not the main thread
@@ -117,7 +120,8 @@ def _ignore_further_interrupts() -> None:
 
 
 def _clean_up(node, executor) -> None:
-    """Stop the executor, destroy the node and shut down, even through further Ctrl-C."""
+    """Stop the executor, destroy the node and shut down; a step interrupted all the same (SIGINT
+    not ignored: not the main thread) is tried again."""
     steps = ([executor.shutdown] if executor is not None else []) + \
         ([node.destroy_node] if node is not None else []) + [rclpy.try_shutdown]
     for step in steps:

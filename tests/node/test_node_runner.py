@@ -1,6 +1,7 @@
 """node_runner.spin's stop (ehafdi_common/node_runner.py), in a process of its own over real DDS:
 a clean-up that hangs (as Fast DDS 2.14's participant deletion can) ends the process with status 1
-and the stacks on stderr, instead of leaving it running for ever."""
+and the stacks on stderr, instead of leaving it running for ever; further Ctrl-C during the
+clean-up do not cut it short."""
 import signal
 import subprocess
 import sys
@@ -22,6 +23,50 @@ class HangingNode(Node):
 
 node_runner.spin(HangingNode)
 """
+
+
+# A node whose clean-up takes a while, as a real one's can on a loaded machine.
+SLOW_NODE = """
+import time
+from rclpy.node import Node
+from ehafdi_common import node_runner
+
+class SlowNode(Node):
+    def __init__(self):
+        super().__init__("slow_node")
+        self.create_timer(0.1, lambda: print("spinning", flush=True))
+
+    def destroy_node(self):
+        time.sleep(0.5)
+        super().destroy_node()
+        print("destroyed", flush=True)
+
+print("spin returned", node_runner.spin(SlowNode), flush=True)
+"""
+
+
+def test_further_ctrl_c_during_the_clean_up_do_not_cut_it_short(ros_domain_id):
+    """Ctrl-C under ros2 launch: the terminal's SIGINT, then the launch's, and more. Before, one
+    landing after rclpy's shutdown raised KeyboardInterrupt in the clean-up and the node died
+    with -2 (two of eight runs of the two-actuator launch)."""
+    process = subprocess.Popen([sys.executable, "-c", SLOW_NODE], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        assert process.stdout.readline().strip() == "spinning"
+        process.send_signal(signal.SIGINT)
+        time.sleep(0.05)            # the first one has stopped the spin: the clean-up is under way
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end and process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            time.sleep(0.005)
+        code = process.wait(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    out, err = process.stdout.read(), process.stderr.read()
+    assert code == 0, err[-2000:]
+    assert "destroyed" in out and "spin returned 0" in out, (out[-500:], err[-2000:])
+    assert "KeyboardInterrupt" not in err, err[-2000:]
 
 
 def test_a_clean_up_that_hangs_ends_the_process_with_status_1_and_its_stacks(ros_domain_id):
