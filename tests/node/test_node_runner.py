@@ -7,42 +7,30 @@ import subprocess
 import sys
 import time
 
-# A node whose clean-up never returns; spin() must end the process anyway.
-HANGING_NODE = """
+def node_script(destroy_body: str) -> str:
+    """A process that spins a node printing "spinning" until stopped, whose destroy_node runs
+    destroy_body, and prints what spin() returned."""
+    return f"""
 import time
 from rclpy.node import Node
 from ehafdi_common import node_runner
 
-class HangingNode(Node):
+class StoppingNode(Node):
     def __init__(self):
-        super().__init__("hanging_node")
+        super().__init__("stopping_node")
         self.create_timer(0.1, lambda: print("spinning", flush=True))
 
     def destroy_node(self):
-        time.sleep(600)
+        {destroy_body}
 
-node_runner.spin(HangingNode)
+print("spin returned", node_runner.spin(StoppingNode), flush=True)
 """
 
 
-# A node whose clean-up takes a while, as a real one's can on a loaded machine.
-SLOW_NODE = """
-import time
-from rclpy.node import Node
-from ehafdi_common import node_runner
-
-class SlowNode(Node):
-    def __init__(self):
-        super().__init__("slow_node")
-        self.create_timer(0.1, lambda: print("spinning", flush=True))
-
-    def destroy_node(self):
-        time.sleep(0.5)
-        super().destroy_node()
-        print("destroyed", flush=True)
-
-print("spin returned", node_runner.spin(SlowNode), flush=True)
-"""
+# A clean-up that never returns; spin() must end the process anyway.
+HANGING_NODE = node_script("time.sleep(600)")
+# A clean-up that takes a while, as a real one's can on a loaded machine.
+SLOW_NODE = node_script("time.sleep(0.5); super().destroy_node(); print('destroyed', flush=True)")
 
 
 def test_further_ctrl_c_during_the_clean_up_do_not_cut_it_short(ros_domain_id):
