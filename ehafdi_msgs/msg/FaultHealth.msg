@@ -4,7 +4,10 @@ uint8 LEVEL_UNKNOWN = 255          # no named level: the window was not diagnose
                                    # before commissioning, no level is 90 % probable (see level_probability)
 
 uint8 level                        # damage level: 0 below 5 %, 1 from 5 %, 2 from 10 %, 3 from 15 %;
-                                   # the most probable level given magnitude_pct and sigma_pct
+                                   # the most probable level given magnitude_pct and sigma_pct, of this window
+uint8 confirmed_level              # the level /diagnostics alarms on: raised when confirmation_votes of the last
+                                   # confirmation_windows diagnosed windows put the fault at it or above (3 of 5),
+                                   # lowered when as many exclude it; 0 until then, and for a new unit or baseline
 float64 magnitude_pct              # estimated damage [% of the fault's full scale], never below 0: the change
                                    # since commissioning (Health.commissioned), else against the design
 float64 sigma_pct                  # standard uncertainty of magnitude_pct, from this window's noise

@@ -52,7 +52,7 @@ def main(actuators) -> int:
                      message=s.message)
 
     def on_fleet(m):
-        emit("fleet", counts=[m.ok, m.warn, m.error, m.stale], worst=m.worst_actuator, worst_level=m.worst_level)
+        emit("fleet", counts=[m.ok, m.warn, m.error, m.stale], worst=m.worst_actuator, worst_status=m.worst_status)
 
     for name in actuators:
         node.create_subscription(StepFeatures, f"/{name}/{FEATURES}", lambda m, n=name: on_features(n, m),

@@ -36,9 +36,37 @@ def invalid_message(index, reason):
 
 @pytest.fixture
 def harness(ros_context, model_path):
-    h = Harness(ros_context, model_path)
+    """A monitor whose /diagnostics follows every window (confirmation 1 of 1): these tests check
+    how a diagnosis is published; the confirmation has its own test below."""
+    h = Harness(ros_context, model_path, confirmation_windows=1, confirmation_votes=1)
     yield h
     h.close()
+
+
+def test_a_level_is_alarmed_once_confirmed_and_health_gives_both(ros_context, model_path, table_windows):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from rclpy.parameter import Parameter
+
+    h = Harness(ros_context, model_path)      # the default: 3 of 5 windows confirm
+    try:
+        levels = []
+        for index in range(3):                # clogging 17 %, gain loss 7 %: levels 3 and 1
+            h.send(features_message(table_windows[5], index))
+            assert spin_until(h.executor, lambda: h.health and h.health[-1].window_index == index
+                              and (st := h.last_status()) and status_values(st).get("window_index") == str(index))
+            health, status = h.health[-1], h.last_status()
+            assert (health.clogging.level, health.gain_loss.level) == (3, 1)
+            levels.append((health.clogging.confirmed_level, health.gain_loss.confirmed_level, status.level))
+            assert status_values(status)["clogging_confirmed_level"] == str(levels[-1][0])
+        assert levels == [(0, 0, DiagnosticStatus.OK), (0, 0, DiagnosticStatus.OK), (3, 1, DiagnosticStatus.ERROR)]
+        assert "not yet confirmed" not in h.last_status().message
+        refused = h.monitor.set_parameters([Parameter("confirmation_votes", value=6)])[0]
+        assert not refused.successful and "confirmation_votes <= confirmation_windows" in refused.reason
+        assert h.monitor.set_parameters([Parameter("confirmation_windows", value=9),
+                                         Parameter("confirmation_votes", value=6)])[0].successful
+        assert (h.monitor.monitor.confirmation.windows, h.monitor.monitor.confirmation.votes) == (9, 6)
+    finally:
+        h.close()
 
 
 def test_health_levels_and_diagnostics_for_table_cases(harness, table_windows, model_path):

@@ -96,8 +96,8 @@ def test_one_executor_for_every_role_gives_each_actuator_its_status_and_a_summar
     assert set(listener.statuses) == {f"{n}: EHA health" for n in FAULTS}
     assert all(s.hardware_id == name.split(":")[0] for name, seen in listener.statuses.items() for s in seen)
     summary = listener.last()
-    assert (summary.actuators, summary.worst_actuator, summary.worst_level) == (3, "spoiler", FleetHealth.ERROR)
-    assert list(summary.names) == ["spoiler", "rudder", "left_aileron"] and list(summary.levels) == [2, 1, 0]
+    assert (summary.actuators, summary.worst_actuator, summary.worst_status) == (3, "spoiler", FleetHealth.ERROR)
+    assert list(summary.names) == ["spoiler", "rudder", "left_aileron"] and list(summary.statuses) == [2, 1, 0]
     assert "gain loss level 3" in summary.worst_message and abs(summary.damage_pct[0] - 21.0) < 0.5
     # latched: a reader that joins now gets the last summary at once
     late = FleetListener(ros_context, "late_fleet_listener")
@@ -126,7 +126,7 @@ def test_an_actuator_whose_stream_stops_turns_stale_in_the_summary(ros_context, 
     assert time.monotonic() - stopped < 1.0 + 2 * 1.0 + 1.0     # timeout, two status periods, slack
     summary = listener.last()
     # STALE ranks above WARN: the actuator that stopped is still the worst
-    assert (summary.worst_actuator, summary.worst_level) == ("spoiler", FleetHealth.STALE)
+    assert (summary.worst_actuator, summary.worst_status) == ("spoiler", FleetHealth.STALE)
 
 
 def test_a_fleet_process_publishes_all_its_statuses_in_one_message_a_period(ros_context, fleet_executor, tmp_path):

@@ -94,11 +94,11 @@ class FleetSummaryNode(Node):
         msg = FleetHealth(actuators=len(summary.actuators), ok=summary.counts.get(0, 0),
                           warn=summary.counts.get(1, 0), error=summary.counts.get(2, 0),
                           stale=summary.counts.get(3, 0), status_timeout_s=float(self.status_timeout_s),
-                          names=[v.name for v in summary.actuators], levels=[v.level for v in summary.actuators],
+                          names=[v.name for v in summary.actuators], statuses=[v.level for v in summary.actuators],
                           damage_pct=[float(v.damage_pct) for v in summary.actuators])
         worst = summary.worst
         if worst is not None:
-            msg.worst_actuator, msg.worst_level, msg.worst_message = worst.name, worst.level, worst.message
+            msg.worst_actuator, msg.worst_status, msg.worst_message = worst.name, worst.level, worst.message
         msg.header.stamp = self.get_clock().now().to_msg()
         self.publisher.publish(msg)
         if self.on_summary is not None:

@@ -30,14 +30,15 @@ def window_input(msg: StepFeatures) -> WindowInput:
                        stamp_s(msg.window_start), stamp_s(msg.window_end))
 
 
-def _fault(fault, named: bool) -> FaultHealth:
+def _fault(fault, named: bool, confirmed_level: int = 0) -> FaultHealth:
     if fault is None:          # not estimated
-        return FaultHealth(level=FaultHealth.LEVEL_UNKNOWN, magnitude_pct=math.nan, sigma_pct=math.nan,
+        return FaultHealth(level=FaultHealth.LEVEL_UNKNOWN, confirmed_level=confirmed_level, magnitude_pct=math.nan,
+                           sigma_pct=math.nan,
                            ci95_low_pct=math.nan, ci95_high_pct=math.nan, level_probability=[math.nan] * 4,
                            paper_level=FaultHealth.LEVEL_UNKNOWN, paper_magnitude_pct=math.nan)
     # a level between two (not probable enough before commissioning) is not named either
     return FaultHealth(level=fault.level if named and fault.named else FaultHealth.LEVEL_UNKNOWN,
-                       magnitude_pct=fault.magnitude_pct, sigma_pct=fault.sigma_pct,
+                       confirmed_level=confirmed_level, magnitude_pct=fault.magnitude_pct, sigma_pct=fault.sigma_pct,
                        ci95_low_pct=fault.ci95_low_pct, ci95_high_pct=fault.ci95_high_pct,
                        level_probability=list(fault.level_probabilities),
                        paper_level=fault.paper_level if fault.paper_level >= 0 else FaultHealth.LEVEL_UNKNOWN,
@@ -59,9 +60,12 @@ def health_message(a: Assessment, model_id: str, msg: StepFeatures) -> Health:
     unit_fields = {} if unit is None else dict(
         unit_serial=unit.serial, commissioned=unit.commissioned, commissioned_since=time_message(unit.since_s),
         commissioning_windows_done=unit.windows_done, commissioning_windows_needed=unit.windows_needed)
-    return Health(**unit_fields, verdict=VERDICT_CODES[d.verdict], reason=d.reason, clogging=_fault(d.clogging, d.named),
-                  gain_loss=_fault(d.gain_loss, d.named), flow_gain_loss_estimated=d.flow_gain_loss is not None,
-                  flow_gain_loss=_fault(d.flow_gain_loss, d.named), topology=TOPOLOGIES.index(d.topology),
+    confirmed = a.confirmed
+    return Health(**unit_fields, verdict=VERDICT_CODES[d.verdict], reason=d.reason,
+                  clogging=_fault(d.clogging, d.named, confirmed.get("clogging", 0)),
+                  gain_loss=_fault(d.gain_loss, d.named, confirmed.get("gain_loss", 0)),
+                  flow_gain_loss_estimated=d.flow_gain_loss is not None,
+                  flow_gain_loss=_fault(d.flow_gain_loss, d.named, confirmed.get("flow_gain_loss", 0)), topology=TOPOLOGIES.index(d.topology),
                   consistent=d.consistent, residual=float(d.residual), residual_threshold=float(d.residual_threshold),
                   jack_noise_m=float(d.jack_noise_m), spool_noise_m=float(d.spool_noise_m),
                   supply_pressure_pa=float(d.supply_pressure_pa),

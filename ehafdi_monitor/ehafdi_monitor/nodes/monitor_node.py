@@ -48,6 +48,12 @@ from ehafdi_common.parameter_table import ParameterSpec
 from ehafdi_common.parameters import ChangeCounter, declare_table
 from ehafdi_monitor.core.diagnosis.commissioning import COMMISSION_WINDOWS
 from ehafdi_monitor.core.diagnosis.diagnoser import STEP_TOLERANCE, Diagnoser, resolve_model_path
+from ehafdi_monitor.core.health.confirmation import (
+    CONFIRMATION_VOTES,
+    CONFIRMATION_WINDOWS,
+    LevelConfirmation,
+    confirmation_problem,
+)
 from ehafdi_monitor.core.health.evidence import (
     AlarmWatch,
     EvidenceConfig,
@@ -102,6 +108,12 @@ PARAMETERS = {  # the node's one table: name -> ParameterSpec (ehafdi_common.par
                                      "~/commission"),
     "commission_windows": ParameterSpec(COMMISSION_WINDOWS, 5, 1000, "", "diagnosable windows a commissioning takes; "
                                         "applies to the next commissioning"),
+    "confirmation_windows": ParameterSpec(CONFIRMATION_WINDOWS, 1, 100, "", "the diagnosed windows a fault level is "
+                                          "confirmed on, for /diagnostics and /fleet_health (Health also gives "
+                                          "each window's own level)"),
+    "confirmation_votes": ParameterSpec(CONFIRMATION_VOTES, 1, 100, "", "of those, how many must put the fault at a "
+                                        "level or above to raise it, and how many must exclude it (their 95 % "
+                                        "upper bound below it) to lower it; at most confirmation_windows"),
     "tolerance_file": ParameterSpec("", description="manufacturing tolerances of the units (YAML), the prior before "
                                     "commissioning; empty: the table shipped with ehafdi_physics", read_only=True),
     "evidence": ParameterSpec(True, description="at every alarm (a fault level that rises, a verdict that becomes "
@@ -128,7 +140,11 @@ class MonitorNode(Node):
 
     def __init__(self, **node_kwargs):
         super().__init__("monitor_node", **node_kwargs)
-        values = declare_table(self, PARAMETERS)
+        values = declare_table(self, PARAMETERS, self._check_parameters)
+        problem = confirmation_problem(values["confirmation_windows"], values["confirmation_votes"])
+        if problem:
+            self.destroy_node()
+            raise ValueError(problem)
         try:
             self.model_path = resolve_model_path(values["model_file"])
             diagnoser = Diagnoser.from_file(self.model_path)
@@ -150,7 +166,9 @@ class MonitorNode(Node):
                                        started_s=time.monotonic(),
                                        supply_pressure_timeout_s=values["supply_pressure_timeout_s"],
                                        auto_commission=values["auto_commission"],
-                                       commission_windows=values["commission_windows"], unit_serial=serial)
+                                       commission_windows=values["commission_windows"], unit_serial=serial,
+                                       confirmation=LevelConfirmation(values["confirmation_windows"],
+                                                                      values["confirmation_votes"]))
         unit_line = self.monitor.unit_line
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.create_service(Trigger, "~/commission", self._on_commission)
@@ -200,9 +218,21 @@ class MonitorNode(Node):
                 self.monitor.commission_windows = p.value
             elif p.name == "unit_serial":
                 self.get_logger().info(self.monitor.open_unit(p.value or self.actuator or "eha"))
+        counts = {p.name: p.value for p in parameters if p.name in ("confirmation_windows", "confirmation_votes")}
+        if counts:
+            c = self.monitor.confirmation
+            c.resize(counts.get("confirmation_windows", c.windows), counts.get("confirmation_votes", c.votes))
         changed = {p.name: p.value for p in parameters if p.name in EVIDENCE_PARAMETERS}
         if changed:
             self._configure_evidence(changed)
+
+    def _check_parameters(self, checked) -> str:
+        """Why a request is refused that each parameter's own range allows; '' to accept it."""
+        if "confirmation_windows" not in checked and "confirmation_votes" not in checked:
+            return ""
+        c = self.monitor.confirmation
+        return confirmation_problem(checked.get("confirmation_windows", c.windows),
+                                    checked.get("confirmation_votes", c.votes))
 
     def _on_commission(self, request, response):
         try:
@@ -345,7 +375,7 @@ class MonitorNode(Node):
             return
         t_ns = _stamp_ns(health.header.stamp)
         self._keep(self._evidence_topics[HEALTH], t_ns, serialize_message(health))
-        for reason in self._watch.diagnosis(assessment.diagnosis):
+        for reason in self._watch.diagnosis(assessment.diagnosis, assessment.confirmed):
             self._alarm(t_ns, reason)
 
     def _alarm(self, t_ns: int, reason: str) -> None:

@@ -27,7 +27,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
-from typing import Callable, NamedTuple
+from typing import Callable, Mapping, NamedTuple
 
 EVIDENCE_METADATA = "ehafdi_evidence"   # the name of the files' metadata record
 EVIDENCE_FORMAT = "ehafdi-evidence 1"
@@ -234,8 +234,9 @@ class EvidenceRecorder:
 
 
 class AlarmWatch:
-    """Which diagnoses and statuses are alarms: a published fault level above the last one named
-    (level 0 before any), a verdict that becomes 'unknown', a status whose level becomes ERROR."""
+    """Which diagnoses and statuses are alarms: a fault level above the last one (level 0 before
+    any; the confirmed level where one is given, else the window's named one), a verdict that
+    becomes 'unknown', a status whose level becomes ERROR."""
 
     ERROR = 2
 
@@ -244,13 +245,24 @@ class AlarmWatch:
         self.verdict = ""
         self.status_levels: dict[str, int] = {}
 
-    def diagnosis(self, d) -> list[str]:
-        """d: a core.diagnosis.Diagnosis. The reasons it is an alarm (none: it is not)."""
+    def diagnosis(self, d, confirmed: Mapping[str, int] | None = None) -> list[str]:
+        """d: a core.diagnosis.Diagnosis; confirmed: the fault levels confirmed with it
+        (core.health.confirmation), which are then the levels watched instead of the window's own.
+        The reasons it is an alarm (none: it is not)."""
         reasons = []
         if d.verdict == "unknown" and self.verdict != "unknown":
             reasons.append(f"verdict unknown: {d.reason}" if d.reason else "verdict unknown")
-        if d.named:
-            for name, fault in {**d.faults, "flow_gain_loss": d.flow_gain_loss}.items():
+        faults = {**d.faults, "flow_gain_loss": d.flow_gain_loss}
+        if confirmed is not None:
+            for name, level in confirmed.items():
+                before = self.levels.get(name, 0)
+                if level > before:
+                    fault = faults.get(name)
+                    at = f" ({fault.magnitude_pct:.2f} % in this window)" if fault is not None else ""
+                    reasons.append(f"{name} level {before} to {level} confirmed{at}")
+                self.levels[name] = level
+        elif d.named:
+            for name, fault in faults.items():
                 if fault is None or not fault.named:
                     continue
                 before = self.levels.get(name, 0)

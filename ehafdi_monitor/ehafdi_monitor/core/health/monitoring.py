@@ -19,6 +19,7 @@ import numpy as np
 from ehafdi_monitor.core.diagnosis.commissioning import COMMISSION_WINDOWS
 from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser, Diagnosis, WindowTraces
 from ehafdi_monitor.core.diagnosis.unit import UnitModel
+from ehafdi_monitor.core.health.confirmation import LevelConfirmation
 from ehafdi_monitor.core.health.status import (
     OK,
     STALE,
@@ -81,6 +82,7 @@ class Assessment:
     diagnose_ms: float = math.nan
     forecast: bool = False         # prognosis was forecast with this window (else it is an earlier one)
     unit: "UnitSnapshot | None" = None   # the unit's state after this window
+    confirmed: dict = field(default_factory=dict)   # fault -> its confirmed level after this window
 
 
 class UnitSnapshot(NamedTuple):
@@ -132,6 +134,7 @@ class ActuatorMonitor:
     unit: UnitState | None = None
     unit_line: str = ""                          # what open_unit said at start
     refusal: tuple = ("", "")                    # (verdict, reason) of the last window refused by receive
+    confirmation: LevelConfirmation = field(default_factory=LevelConfirmation)   # the levels alarmed on
     _errors: RecentCounts | None = None
 
     def __post_init__(self):
@@ -150,6 +153,7 @@ class ActuatorMonitor:
             self._store_unit_events(math.nan)
         self.tracker.set_unit(serial)
         self.unit_serial = serial
+        self.confirmation.reset()
         record = self.tracker.baseline()
         baseline, problem = None, ""
         if record is not None:
@@ -205,6 +209,7 @@ class ActuatorMonitor:
         needed = u.needed if u.commissioning else 0
         outcome = u.take(diagnosis, utc_now_iso(), window.window_end_s, self.diagnoser.model_id)
         if outcome.baseline is not None:
+            self.confirmation.reset()      # damage is now counted from the new baseline
             self.tracker.save_baseline(outcome.baseline.to_dict(), window.window_end_s, outcome.baseline.windows,
                                        self.diagnoser.model_id)
         self._store_unit_events(window.window_end_s)
@@ -245,7 +250,8 @@ class ActuatorMonitor:
             c.windows_late += 1
         c.windows_diagnosed += 1
         unit = self._commissioning_step(d, window)
-        assessment = Assessment(d, window, age, current, None, diagnose_ms, unit=unit)
+        confirmed = self.confirmation.update(d)
+        assessment = Assessment(d, window, age, current, None, diagnose_ms, unit=unit, confirmed=confirmed)
         self.last, self.last_steady_s = assessment, now_steady_s
         if current:
             self.last_current_s = now_steady_s
@@ -320,9 +326,11 @@ class ActuatorMonitor:
         faults = None
         if last is not None:
             d = last.diagnosis
-            faults = {label: (f.level if d.named else 0, f.magnitude_pct)
-                      for label, f in (("clogging", d.clogging), ("gain loss", d.gain_loss),
-                                       ("main-stage flow-gain loss", d.flow_gain_loss)) if f is not None}
+            confirmed = last.confirmed
+            faults = {label: (confirmed.get(name, 0), f.magnitude_pct)
+                      for name, label, f in (("clogging", "clogging", d.clogging), ("gain_loss", "gain loss", d.gain_loss),
+                                             ("flow_gain_loss", "main-stage flow-gain loss", d.flow_gain_loss))
+                      if f is not None}
             values.update({"verdict": d.verdict, "reason": d.reason, "topology": d.topology,
                            "consistent": d.consistent, "window_index": last.window.window_index,
                            "window_age_s": f"{last.window_age_s:.3f}", "current": last.current,
@@ -335,6 +343,7 @@ class ActuatorMonitor:
                     values[f"{name}_level"] = "not estimated (the two-fault model fits)"
                     continue
                 values.update({f"{name}_level": f.level if d.named and f.named else "unknown",
+                               f"{name}_confirmed_level": last.confirmed.get(name, 0),
                                f"{name}_magnitude_pct": f"{f.magnitude_pct:.3f}",
                                f"{name}_sigma_pct": f"{f.sigma_pct:.4g}",
                                f"{name}_ci95_pct": f"{f.ci95_low_pct:.3f}..{f.ci95_high_pct:.3f}",
@@ -346,6 +355,9 @@ class ActuatorMonitor:
                                faults=faults, consistent=last.diagnosis.consistent if last else True,
                                values=values, verdict=last.diagnosis.verdict if last else "diagnosed",
                                reason=last.diagnosis.reason if last else "")
+        pending = self._unconfirmed()
+        if pending and report.level != STALE:
+            report = StatusReport(report.level, f"{report.message}; {pending}", report.values)
         if self.unit.commissioning or not self.unit.commissioned:
             report = StatusReport(report.level, f"{report.message}; unit {self.unit.serial} {self.unit.text()}",
                                   report.values)
@@ -367,6 +379,19 @@ class ActuatorMonitor:
             report = StatusReport(level, report.message + f"; {errors['callback_errors']} errors of the monitor "
                                   f"itself in the last {ERROR_MEMORY_S:g} s: {c.last_error}", report.values)
         return report
+
+    def _unconfirmed(self) -> str:
+        """The last window's named levels above the confirmed ones, in words; '' when none."""
+        last = self.last
+        if last is None or not last.diagnosis.named:
+            return ""
+        d, c = last.diagnosis, self.confirmation
+        above = [f"{name.replace('_', ' ')} level {f.level}" for name, f in
+                 {**d.faults, "flow_gain_loss": d.flow_gain_loss}.items()
+                 if f is not None and f.named and f.level > last.confirmed.get(name, 0)]
+        if not above:
+            return ""
+        return f"{', '.join(above)} in this window, not yet confirmed ({c.votes} of {c.windows} windows confirm)"
 
     def prognosis_report(self) -> StatusReport:
         tracker = self.tracker

@@ -62,6 +62,15 @@ def test_a_level_that_rises_is_an_alarm_and_one_that_holds_or_falls_is_not():
     assert watch.diagnosis(between) == []                              # a level not named is no rise
 
 
+def test_with_confirmed_levels_only_a_confirmed_rise_is_an_alarm():
+    watch = AlarmWatch()
+    assert watch.diagnosis(diagnosis(12, 2), {"clogging": 0, "gain_loss": 0}) == []     # not yet confirmed
+    assert watch.diagnosis(diagnosis(12, 2), {"clogging": 2, "gain_loss": 0}) == [
+        "clogging level 0 to 2 confirmed (12.00 % in this window)"]
+    assert watch.diagnosis(diagnosis(9, 2), {"clogging": 2, "gain_loss": 0}) == []      # the window's own dip
+    assert watch.diagnosis(diagnosis(12, 2), {"clogging": 2, "gain_loss": 0}) == []     # nor its rise again
+
+
 def test_a_status_that_turns_error_is_an_alarm_once():
     watch = AlarmWatch()
     assert watch.status("eha: EHA health", 1, "clogging level 2") == ""

@@ -26,15 +26,22 @@ def monitor():
                            started_s=0.0)
 
 
-def test_a_fresh_window_is_current_and_the_status_follows_it():
+def test_a_fresh_window_is_current_and_the_status_follows_its_confirmed_level():
     m = monitor()
-    w = windows(1)[0]
-    a = m.receive(w, now_ros_s=w.window_end_s + 0.05, now_steady_s=100.0)
-    assert a.current and abs(a.window_age_s - 0.05) < 1e-6 and a.diagnosis.clogging.level == 2
-    assert a.prognosis["clogging"].diagnoses_used == 1
-    report = m.health_report(100.5)
-    assert report.level == WARN and report.message.startswith("clogging level 2")
-    assert m.health_report(104.0).level == STALE
+    for k, w in enumerate(windows(3)):
+        now = 100.0 + k
+        a = m.receive(w, now_ros_s=w.window_end_s + 0.05, now_steady_s=now)
+        assert a.current and abs(a.window_age_s - 0.05) < 1e-6 and a.diagnosis.clogging.level == 2
+        assert a.prognosis["clogging"].diagnoses_used == k + 1
+        report = m.health_report(now + 0.5)
+        assert report.values["clogging_level"] == 2
+        if k < 2:      # 3 of 5 windows confirm a level
+            assert report.level == OK and report.values["clogging_confirmed_level"] == 0
+            assert "clogging level 2 in this window, not yet confirmed (3 of 5 windows confirm)" in report.message
+        else:
+            assert report.level == WARN and report.message.startswith("clogging level 2")
+            assert report.values["clogging_confirmed_level"] == 2 and "not yet confirmed" not in report.message
+    assert m.health_report(106.0).level == STALE
 
 
 def test_a_late_window_is_diagnosed_but_not_current_and_never_fresh():
