@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FaultPrognosis.msg"
   "msg/Prognosis.msg"
   "msg/FleetHealth.msg"
+  "srv/RecordMaintenance.srv"
   DEPENDENCIES builtin_interfaces std_msgs
 )
 

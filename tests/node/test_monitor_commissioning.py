@@ -133,3 +133,54 @@ def test_a_new_serial_set_at_run_time_is_a_new_unit(ros_context, model_path, uni
         assert back.unit_serial == "SN-1" and back.commissioned                # its baseline is kept by serial
     finally:
         h.close()
+
+
+def record_maintenance(harness, action, note="", new_unit_serial=""):
+    """Call ~/record_maintenance and return its response."""
+    from ehafdi_msgs.srv import RecordMaintenance
+    client = harness.tester.create_client(RecordMaintenance, "/eha/monitor_node/record_maintenance")
+    assert spin_until(harness.executor, client.service_is_ready)
+    future = client.call_async(RecordMaintenance.Request(action=action, note=note, new_unit_serial=new_unit_serial))
+    assert spin_until(harness.executor, future.done)
+    return future.result()
+
+
+def test_maintenance_by_service_starts_a_new_trend_and_a_replaced_unit_is_a_new_one(
+        ros_context, model_path, unit_windows, tmp_path):
+    from ehafdi_common.contract import PROGNOSIS_QOS
+    from ehafdi_monitor.core.prognosis.history import HistoryStore
+    from ehafdi_msgs.msg import Prognosis
+    from ehafdi_msgs.srv import RecordMaintenance
+
+    healthy, _ = unit_windows
+    h = Harness(ros_context, model_path, history_dir=str(tmp_path), unit_serial="SN-5", auto_commission=False,
+                prognosis_period_s=0.0)
+    prognoses = []
+    h.tester.create_subscription(Prognosis, "prognosis", prognoses.append, PROGNOSIS_QOS)
+    try:
+        feed(h, healthy[:3], 0)
+        assert spin_until(h.executor, lambda: prognoses and prognoses[-1].clogging.diagnoses_used == 3)
+        before = prognoses[-1]
+        done = record_maintenance(h, RecordMaintenance.Request.FILTER_REPLACED, "filter P/N 77")
+        assert done.success and "filter replaced: filter P/N 77 recorded for unit SN-5" in done.message
+        assert "new trend for clogging" in done.message
+        feed(h, healthy[3:4], 3)
+        assert spin_until(h.executor, lambda: prognoses[-1].clogging.diagnoses_used == 1)
+        assert prognoses[-1].clogging.segment == before.clogging.segment + 1
+        assert prognoses[-1].gain_loss.diagnoses_used == 4 and prognoses[-1].gain_loss.segment == before.gain_loss.segment
+
+        refused = record_maintenance(h, 9)
+        assert not refused.success and "action 9" in refused.message
+        refused = record_maintenance(h, RecordMaintenance.Request.UNIT_REPLACED)
+        assert not refused.success and "needs the new unit's serial" in refused.message
+
+        replaced = record_maintenance(h, RecordMaintenance.Request.UNIT_REPLACED, "", "SN-6")
+        assert replaced.success and "unit SN-6" in replaced.message
+        new_unit = feed(h, healthy[:1], 10)[0]
+        assert new_unit.unit_serial == "SN-6" and not new_unit.commissioned
+        assert h.monitor.monitor.counters.callback_errors == 0
+    finally:
+        h.close()
+    with HistoryStore.for_actuator("eha", str(tmp_path), readonly=True) as store:
+        details = [e.detail for e in store.events("SN-5") if e.kind == "maintenance"]
+    assert details == ["filter replaced: filter P/N 77", "unit replaced by SN-6"]

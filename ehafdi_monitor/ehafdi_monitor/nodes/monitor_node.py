@@ -72,6 +72,7 @@ from ehafdi_monitor.core.prognosis.tracker import HealthTracker
 from ehafdi_monitor.core.prognosis.trend import PrognosisConfig
 from ehafdi_monitor.nodes.messages import health_message, prognosis_message, window_input
 from ehafdi_msgs.msg import Health, Prognosis, SampleBlock, StepFeatures
+from ehafdi_msgs.srv import RecordMaintenance
 from ehafdi_physics.tolerances import ToleranceTable
 
 # Damage moves over hours: a forecast per step test (every 0.5 s in the simulation) repeats the
@@ -173,6 +174,7 @@ class MonitorNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.create_service(Trigger, "~/commission", self._on_commission)
         self.create_service(Trigger, "~/save_evidence", self._on_save_evidence)
+        self.create_service(RecordMaintenance, "~/record_maintenance", self._on_record_maintenance)
         self.parameter_changes = ChangeCounter(self, PARAMETERS)
 
         self.health_publisher = self.create_publisher(Health, HEALTH, HEALTH_QOS)
@@ -233,6 +235,20 @@ class MonitorNode(Node):
         c = self.monitor.confirmation
         return confirmation_problem(checked.get("confirmation_windows", c.windows),
                                     checked.get("confirmation_votes", c.votes))
+
+    def _on_record_maintenance(self, request, response):
+        try:
+            response.message = self.monitor.record_maintenance(request.action, request.note,
+                                                               request.new_unit_serial, self._now_s())
+            response.success = True
+            self.get_logger().info(response.message)
+        except ValueError as error:     # a request that makes no action: refused, nothing recorded
+            response.success, response.message = False, str(error)
+            self.get_logger().warning(f"record_maintenance refused: {error}")
+        except Exception as error:  # noqa: BLE001 - the caller is told; the node goes on
+            response.success, response.message = False, f"{type(error).__name__}: {error}"
+            self.monitor.callback_error(f"record_maintenance: {response.message}")
+        return response
 
     def _on_commission(self, request, response):
         try:

@@ -60,11 +60,11 @@ class LevelConfirmation:
         self.confirmed = dict.fromkeys(FAULT_NAMES, 0)
         self._recent = {name: deque(maxlen=self.windows) for name in FAULT_NAMES}
 
-    def reset(self) -> None:
-        """Forget the windows: a new unit, a new baseline, or a maintenance action."""
-        self.confirmed = dict.fromkeys(FAULT_NAMES, 0)
-        for recent in self._recent.values():
-            recent.clear()
+    def reset(self, faults=FAULT_NAMES) -> None:
+        """Forget these faults' windows: a new unit, a new baseline, or a maintenance action."""
+        for name in faults:
+            self.confirmed[name] = 0
+            self._recent[name].clear()
 
     def resize(self, windows: int, votes: int) -> None:
         """New counts; the confirmed levels stand, the windows kept are the latest that fit."""

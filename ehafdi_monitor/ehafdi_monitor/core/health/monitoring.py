@@ -31,6 +31,7 @@ from ehafdi_monitor.core.health.status import (
     utc_text,
 )
 from ehafdi_monitor.core.health.units import AUTOMATIC, SERVICE, UnitState, utc_now_iso
+from ehafdi_monitor.core.prognosis.maintenance import maintenance
 from ehafdi_monitor.core.prognosis.tracker import HealthTracker
 
 ERROR_MEMORY_S = 10.0     # the monitor's own errors keep its status raised this long
@@ -196,6 +197,26 @@ class ActuatorMonitor:
         message = self.unit.start(SERVICE)
         self._store_unit_events(now_ros_s)
         return message
+
+    def record_maintenance(self, action_code: int, note: str = "", new_unit_serial: str = "",
+                           now_ros_s: float = math.nan) -> str:
+        """A maintenance action on the unit (the ~/record_maintenance service): stored as an
+        event, the trends it concerns started anew, and for a servovalve or a unit replaced, the
+        unit commissioned again or the new one opened. What was done, in a line; ValueError for a
+        request that makes no action (nothing is then recorded)."""
+        action = maintenance(action_code, note, new_unit_serial, self.unit.serial)
+        now = now_ros_s if math.isfinite(now_ros_s) and now_ros_s > 0 else (
+            self.last.window.window_end_s if self.last is not None else math.nan)
+        self.tracker.new_segments(action.faults_reset, "maintenance", action.detail(), now)
+        self.confirmation.reset(action.faults_reset)
+        done = [f"{action.detail()} recorded for unit {self.unit.serial}"]
+        if action.faults_reset:
+            done.append("new trend for " + " and ".join(f.replace("_", " ") for f in action.faults_reset))
+        if action.new_unit_serial:
+            done.append(self.open_unit(action.new_unit_serial))
+        elif action.recommission:
+            done.append(self.request_commissioning(now))
+        return "; ".join(done)
 
     def _store_unit_events(self, window_time_s: float) -> None:
         for kind, detail in self.unit.drain_history():

@@ -13,7 +13,7 @@ The actuator position may see several physical units over its life, each known b
              after_row_id is the largest diagnosis id at commissioning: the rows after it are
              diagnosed against that baseline
   event      what happened to a unit (EVENT_KINDS): seen, commissioning started, done,
-             refused, cancelled
+             refused, cancelled; maintenance; the model file changed
   meta       created_wall_time_s, faults
 
 Retention (rows, optionally wall-clock age) prunes diagnosis rows only: baselines and events
@@ -55,7 +55,7 @@ BASELINE_COLUMNS = ("id", "unit_serial", "wall_time_s", "sim_time_s", "windows",
                     "document", "superseded_wall_time_s")
 EVENT_COLUMNS = ("id", "unit_serial", "wall_time_s", "sim_time_s", "kind", "detail")
 EVENT_KINDS = ("unit_seen", "commissioning_started", "commissioned", "commissioning_refused",
-               "commissioning_cancelled")
+               "commissioning_cancelled", "maintenance", "model_changed")
 # the tables schema version 2 adds to version 1 (ids never reused: after_row_id stays meaningful)
 _V2_TABLES = (
     ("CREATE TABLE IF NOT EXISTS baseline (id INTEGER PRIMARY KEY AUTOINCREMENT, unit_serial TEXT NOT NULL, "
@@ -540,13 +540,20 @@ def current_segment(rows: Sequence[HistoryRow], fault: str) -> list:
     return picked[::-1]
 
 
-def resume(prognoser, rows: Sequence[HistoryRow]) -> dict:
+def resume(prognoser, rows: Sequence[HistoryRow], since_h: dict | None = None) -> dict:
     """Rebuild a core.prognosis.Prognoser from stored rows (for example store.rows(limit=...)):
-    replays each fault's current segment in order. Returns {fault: diagnoses replayed}."""
+    replays each fault's current segment in order. since_h: per fault, the time a segment began
+    that the rows may not show yet (a maintenance action): only later rows are replayed. Returns
+    {fault: diagnoses replayed}."""
     replayed = {}
     for fault, fault_prognoser in prognoser.faults.items():
         n = 0
+        start_h = (since_h or {}).get(fault)
+        if start_h is not None:
+            fault_prognoser.reset(start_h, "maintenance")
         for row in current_segment(rows, fault):
+            if start_h is not None and row.t_h < start_h:
+                continue
             record = row.faults.get(fault)
             if record is not None:
                 fault_prognoser.update(row.t_h, record.magnitude_pct, record.sigma_pct, record.verdict)

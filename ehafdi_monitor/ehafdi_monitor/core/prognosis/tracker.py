@@ -31,7 +31,16 @@ from ehafdi_monitor.core.prognosis.history import (
     Retention,
     resume,
 )
-from ehafdi_monitor.core.prognosis.trend import DIAGNOSED, NEW_SEGMENT, Prognoser, Prognosis, PrognosisConfig, warm_up
+from ehafdi_monitor.core.prognosis.maintenance import faults_reset_by
+from ehafdi_monitor.core.prognosis.trend import (
+    DIAGNOSED,
+    NEW_SEGMENT,
+    SEGMENT_MAINTENANCE,
+    Prognoser,
+    Prognosis,
+    PrognosisConfig,
+    warm_up,
+)
 
 RESUME_ROWS = 1600   # rows read back at start: the prognoser keeps 400 per segment and fault
 REOPEN_EVERY = 10    # a store that could not be opened is tried again after this many diagnoses
@@ -72,6 +81,7 @@ class HealthTracker:
         self.resumed = 0
         self._opener = None          # how to open the store again after a failed open
         self._records = 0
+        self.model_id = ""           # of the diagnoses in the trend: another one starts new segments
 
     @classmethod
     def for_actuator(cls, actuator: str, directory: str | None = None, retention: Retention | None = None,
@@ -105,18 +115,38 @@ class HealthTracker:
 
     def _resume(self) -> None:
         """Replay the current unit's rows into the (fresh) prognoser: those after its current
-        baseline when it has one. Raises HistoryError."""
+        baseline when it has one, and for each fault those after its last maintenance, a model
+        change, or the start of a segment. Raises HistoryError."""
         baseline = self.store.baseline(self.unit_serial)
         rows = self.store.rows(limit=RESUME_ROWS, unit_serial=self.unit_serial,
                                after_id=None if baseline is None else baseline.after_row_id)
-        replayed = resume(self.prognoser, rows)
+        since_h = {}
+        for event in self.store.events(self.unit_serial):
+            if not math.isfinite(event.sim_time_s):
+                continue
+            faults = (faults_reset_by(event.detail) if event.kind == "maintenance" else
+                      tuple(self.prognoser.faults) if event.kind == "model_changed" else ())
+            for fault in faults:
+                since_h[fault] = event.sim_time_s / 3600.0
+        replayed = resume(self.prognoser, rows, since_h)
         self.resumed = max(replayed.values(), default=0)
+        self.model_id = rows[-1].model_id if rows else ""
 
     def _note_unit(self) -> None:
         """A "unit_seen" event when the store holds nothing of this serial yet ("" is no unit).
         Raises HistoryError."""
         if self.unit_serial and not self.store.knows_unit(self.unit_serial):
             self.store.append_event(self.unit_serial, "unit_seen")
+
+    def new_segments(self, faults, kind: str, detail: str, sim_time_s: float) -> None:
+        """Record an event (a maintenance action, a model change) at sim_time_s (ROS clock; NaN:
+        the next diagnosis's time) and start these faults' trends anew from then; the next
+        diagnosis is forecast."""
+        t_h = sim_time_s / 3600.0 if math.isfinite(sim_time_s) else math.nan
+        for fault in faults:
+            self.prognoser[fault].reset(t_h, SEGMENT_MAINTENANCE if kind == "maintenance" else kind)
+        self._forecast_window_s = math.nan
+        self.event(kind, detail, sim_time_s)
 
     def restart_trend(self) -> None:
         """Forget the trend: a fresh prognoser (same configuration), no prognosis, the forecast
@@ -202,6 +232,10 @@ class HealthTracker:
         prognosis, or None when none is due (see the class)."""
         t_h = window_time_s / 3600.0
         self._records += 1
+        if model_id and self.model_id and model_id != self.model_id:   # another model's magnitudes: a new trend
+            self.new_segments(tuple(self.prognoser.faults), "model_changed", f"{self.model_id} to {model_id}",
+                              window_time_s)
+        self.model_id = model_id or self.model_id
         if self.store is None and self._opener is not None and self._records % REOPEN_EVERY == 0:
             self._open(resume_from_store=False)   # memory holds the trend; the store gets what follows
         outcomes = {}
