@@ -12,3 +12,8 @@ uint32 segment                    # segments begun so far; a maintenance drop st
 float64 segment_start_h
 ThresholdTime[] thresholds        # 10 %, 15 % and the end of life, ascending
 ThresholdTime end_of_life
+string advice                     # what to do, in a maintainer's words: inspect (the window does not fit the
+                                  # fault model), replace the part now (confirmed level 3 or end of life
+                                  # reached) or within a time (the 5 % quantile of the time to the end of life,
+                                  # the trend showing growth), or no action
+float64 advice_within_h           # the latest time to act, hours from now: 0 now, NaN none

@@ -161,6 +161,9 @@ def test_maintenance_by_service_starts_a_new_trend_and_a_replaced_unit_is_a_new_
         feed(h, healthy[:3], 0)
         assert spin_until(h.executor, lambda: prognoses and prognoses[-1].clogging.diagnoses_used == 3)
         before = prognoses[-1]
+        assert before.clogging.advice == "no action for clogging" and before.gain_loss.advice == "no action for gain loss"
+        assert before.clogging.advice_within_h != before.clogging.advice_within_h      # NaN: no deadline
+        assert status_values(h.monitor.prognosis_status())["clogging_advice"] == "no action for clogging"
         done = record_maintenance(h, RecordMaintenance.Request.FILTER_REPLACED, "filter P/N 77")
         assert done.success and "filter replaced: filter P/N 77 recorded for unit SN-5" in done.message
         assert "new trend for clogging" in done.message

@@ -85,11 +85,14 @@ def _threshold(prediction, now_h: float) -> ThresholdTime:
                          reason=prediction.reason)
 
 
-def prognosis_message(prognosis, tracker, model_id: str) -> Prognosis:
-    """The Prognosis message of one actuator's prognosis (core.prognosis.Prognosis)."""
+def prognosis_message(prognosis, tracker, model_id: str, advice: dict | None = None) -> Prognosis:
+    """The Prognosis message of one actuator's prognosis (core.prognosis.Prognosis), with the
+    advice of core.health.advice per fault."""
     faults = {}
     for name, f in prognosis.faults.items():
+        a = (advice or {}).get(name)
         faults[name] = FaultPrognosis(
+            advice=a.text if a is not None else "", advice_within_h=a.within_h if a is not None else math.nan,
             damage_pct=f.damage_pct, damage_sigma_pct=f.damage_sigma_pct, rate_pct_per_h=f.rate_pct_per_h,
             rate_sigma_pct_per_h=f.rate_sigma_pct_per_h, model=f.model, model_probability=f.model_probability,
             diagnoses_used=f.diagnoses_used, outliers=f.outliers, segment=f.segment,

@@ -312,7 +312,7 @@ class MonitorNode(Node):
         return health
 
     def _publish_prognosis(self, assessment) -> None:
-        prognosis = prognosis_message(assessment.prognosis, self.tracker, self.model_id)
+        prognosis = prognosis_message(assessment.prognosis, self.tracker, self.model_id, self.monitor.advice())
         prognosis.header.stamp = self.get_clock().now().to_msg()
         self.prognosis_publisher.publish(prognosis)
         if self.evidence.enabled:

@@ -19,6 +19,7 @@ import numpy as np
 from ehafdi_monitor.core.diagnosis.commissioning import COMMISSION_WINDOWS
 from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser, Diagnosis, WindowTraces
 from ehafdi_monitor.core.diagnosis.unit import UnitModel
+from ehafdi_monitor.core.health.advice import advise
 from ehafdi_monitor.core.health.confirmation import LevelConfirmation
 from ehafdi_monitor.core.health.status import (
     OK,
@@ -414,11 +415,21 @@ class ActuatorMonitor:
             return ""
         return f"{', '.join(above)} in this window, not yet confirmed ({c.votes} of {c.windows} windows confirm)"
 
+    def advice(self) -> dict:
+        """{fault: core.health.advice.Advice} after the last diagnosed window ({} before one)."""
+        last = self.last
+        if last is None:
+            return {}
+        p = last.prognosis
+        return advise(p, p.t_h if p is not None else math.nan, last.confirmed, last.diagnosis.verdict,
+                      _cut(last.diagnosis.reason))
+
     def prognosis_report(self) -> StatusReport:
         tracker = self.tracker
         values = {"history": tracker.history_text(), "diagnoses_resumed": tracker.resumed,
                   "eol_warn_horizon_h": self.eol_warn_horizon_h}
         p = self.last.prognosis if self.last is not None else None
+        values.update({f"{name}_advice": a.text for name, a in self.advice().items()})
         if p is not None:
             for name, f in p.faults.items():
                 eol = f.end_of_life
