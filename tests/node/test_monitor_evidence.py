@@ -70,9 +70,11 @@ def test_an_alarm_writes_its_evidence_and_it_diagnoses_back_to_what_was_publishe
         assert {h.clogging.level for h in health} == {0} and not evidence_files(folder)
         simulator.set_parameters([Parameter("clogging_pct", value=12.0)])
         assert spin_until(executor, lambda: health[-1].clogging.level == 2, timeout_s=5)
-        first_alarm_ns = stamp_ns(health[-1].header.stamp)
         simulator.set_parameters([Parameter("gain_loss_pct", value=7.0)])      # the next window: within post_s
-        assert spin_until(executor, lambda: health[-1].gain_loss.level == 1, timeout_s=5)
+        # the alarms are the confirmed rises: 3 of 5 windows, one window apart
+        assert spin_until(executor, lambda: health[-1].clogging.confirmed_level == 2, timeout_s=5)
+        first_alarm_ns = stamp_ns(health[-1].header.stamp)
+        assert spin_until(executor, lambda: health[-1].gain_loss.confirmed_level == 1, timeout_s=5)
         last_alarm_ns = stamp_ns(health[-1].header.stamp)
         assert last_alarm_ns - first_alarm_ns < 1e9
         assert spin_until(executor, lambda: evidence_files(folder) and statuses and
@@ -131,8 +133,10 @@ def test_the_folder_keeps_its_bounds_and_a_folder_that_cannot_be_written_is_a_wa
     from helpers.paths import read_only_folder
 
     folder = tmp_path / "evidence"
+    # every window alarms here (confirmation 1 of 1): the alarms are single windows far apart
     h = Harness(ros_context, model_path, history_dir=str(tmp_path), auto_commission=False, evidence_dir=str(folder),
-                evidence_pre_s=0.5, evidence_post_s=0.2, evidence_max_files=2)
+                evidence_pre_s=0.5, evidence_post_s=0.2, evidence_max_files=2, confirmation_windows=1,
+                confirmation_votes=1)
     healthy, clogged = windows
     index = 0
     try:
@@ -154,7 +158,8 @@ def test_the_folder_keeps_its_bounds_and_a_folder_that_cannot_be_written_is_a_wa
         h.close()
     with read_only_folder(tmp_path / "read_only") as locked:
         h = Harness(ros_context, model_path, history_dir=str(tmp_path), auto_commission=False,
-                    evidence_dir=str(locked), evidence_pre_s=0.5, evidence_post_s=0.2)
+                    evidence_dir=str(locked), evidence_pre_s=0.5, evidence_post_s=0.2, confirmation_windows=1,
+                    confirmation_votes=1)
         try:
             h.diagnostics.clear()
             assert spin_until(h.executor, lambda: (s := h.last_status()) is not None
