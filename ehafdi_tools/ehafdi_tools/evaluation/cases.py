@@ -18,7 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ehafdi_monitor.core.cascade.cascade import FAULTS
-from ehafdi_monitor.core.diagnosis.commissioning import CommissioningError, WindowEstimate, commission
+from ehafdi_monitor.core.diagnosis.commissioning import CommissioningError, WindowEstimate, commission, commissionable
 from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser, WindowTraces
 from ehafdi_monitor.core.windows.features import InvalidWindowError
 from ehafdi_monitor.core.windows.windowing import features_of_window
@@ -162,7 +162,7 @@ def commission_units(cases: dict, diagnoser: Diagnoser, n: int, progress: bool =
     tests = commissioning_cases(cases, n)
     estimates = [[] for _ in range(cases["clogging_pct"].size)]
     for i, _, d, _ in diagnoses(tests, diagnoser, progress, acquisition, pressure_measured, desc="commissioning"):
-        if not isinstance(d, str) and d.verdict == "diagnosed":
+        if not isinstance(d, str) and commissionable(d):
             estimates[i // n].append(WindowEstimate.of_diagnosis(d))
     units = []
     for k, windows in enumerate(estimates):

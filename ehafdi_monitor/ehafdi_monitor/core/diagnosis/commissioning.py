@@ -42,6 +42,7 @@ class WindowEstimate:
     covariance: np.ndarray
     jack_noise_m: float
     spool_noise_m: float
+    reading_excess_m2: float = math.nan     # the rest's wobble beyond the spool noise, as sigma_r^2
 
     @classmethod
     def of_diagnosis(cls, diagnosis) -> "WindowEstimate":
@@ -62,7 +63,8 @@ class WindowEstimate:
         for block in blocks:
             covariance[at:at + block.shape[0], at:at + block.shape[0]] = block
             at += block.shape[0]
-        return cls(tuple(names), np.array(estimate), covariance, diagnosis.jack_noise_m, diagnosis.spool_noise_m)
+        return cls(tuple(names), np.array(estimate), covariance, diagnosis.jack_noise_m, diagnosis.spool_noise_m,
+                   fit.reading_excess_m2)
 
 
 def combine(windows: Sequence[WindowEstimate], prior: UnitModel) -> tuple[np.ndarray, np.ndarray]:
@@ -133,6 +135,29 @@ def _between_windows(windows: Sequence[WindowEstimate], mean: np.ndarray) -> dic
     return spread
 
 
+READING_ERROR_Z = 3.0     # the pooled wobble this many of its standard errors above 0: a reading error
+
+
+def reading_error(windows: Sequence[WindowEstimate]) -> float:
+    """sigma_r of the unit's jack record against the loop's own reading, pooled over the windows'
+    rests (one rest alone is too short to tell it well); 0 where the pooled wobble is not
+    significant, as for a record that is the loop's reading."""
+    excess = np.array([w.reading_excess_m2 for w in windows if math.isfinite(w.reading_excess_m2)])
+    if excess.size < MIN_WINDOWS_FOR_SPREAD:
+        return 0.0
+    mean, error = float(excess.mean()), float(excess.std(ddof=1)) / math.sqrt(excess.size)
+    return math.sqrt(mean) if mean > READING_ERROR_Z * error else 0.0
+
+
+def commissionable(diagnosis) -> bool:
+    """A window commissioning learns from: one the unit's two-fault model fits, whether or not
+    the unit's parameters lie within the tolerance table (what they are is what it learns)."""
+    if diagnosis is None or diagnosis.commissioned:
+        return False
+    return diagnosis.verdict == "diagnosed" or (diagnosis.verdict == "unknown" and
+                                                bool(getattr(diagnosis, "details", {}).get("fits_outside_prior")))
+
+
 def worn_reason(unit: UnitModel) -> str:
     """Why this baseline would hide wear (its damage at commissioning significant against the
     design); '' when it would not."""
@@ -154,4 +179,5 @@ def commission(windows: Sequence[WindowEstimate], prior: UnitModel, serial: str,
     spool = [w.spool_noise_m for w in windows if math.isfinite(w.spool_noise_m)]
     return UnitModel(serial, mean, covariance, commissioned=True, since=since, windows=len(windows),
                      model_id=model_id, jack_noise_m=statistics.median(jack) if jack else float("nan"),
-                     spool_noise_m=statistics.median(spool) if spool else float("nan"))
+                     spool_noise_m=statistics.median(spool) if spool else float("nan"),
+                     reading_error_m=reading_error(windows))

@@ -260,6 +260,8 @@ class Diagnoser:
             return Diagnosis("invalid", f"refinement: {error}", topology=paper.topology,
                              jack_noise_m=jack_sigma)
         novelty = novelty_test(fit, jack_sigma, self.novelty_threshold, unit)
+        # the two-fault model fits, and only the unit's parameters lie outside what is known of it
+        fits_outside_prior = bool(novelty.outside) and novelty.statistic <= novelty.threshold and fit.settled
         flow = None
         if novelty.novel:
             three = fit_flow_gain(fit, jack_sigma, self.novelty_threshold, unit)
@@ -303,7 +305,8 @@ class Diagnoser:
                                   "residual_ratios": novelty.ratios, "outside": novelty.outside,
                                   "unit_estimates": {**fit.nuisance, **late},
                                   "total_damage": fit.total_damage, "reading_error_m": fit.reading_error_m,
-                                  "fit": fit, "late": novelty.late})
+                                  "fit": fit, "late": novelty.late,
+                                  "fits_outside_prior": fits_outside_prior and verdict == "unknown"})
 
 
 __all__ = ["Diagnoser", "Diagnosis", "FaultEstimate", "ModelFileError", "VERDICTS", "WindowTraces",

@@ -42,6 +42,7 @@ from ehafdi_monitor.core.diagnosis.noise import LOST_SAMPLE_VARIANCE, RESOLUTION
 from ehafdi_monitor.core.diagnosis.replay import (
     LAG_FLOOR_S,
     SENSITIVITY_STEP_M,
+    jack_answer_variance,
     lost_feedback_sensitivity,
     plateau_m,
     reading_error_variance,
@@ -111,9 +112,11 @@ class Refinement:
     # error sigma_r), in m^2; None: none.
     spool_fit_extra_variance: np.ndarray | None = None
     spool_late_extra_variance: np.ndarray | None = None
+    jack_extra_variance: np.ndarray | None = None    # of jack_residual_m: the model jack's random walk
     total_damage: tuple = (0.0, 0.0)     # the fault laws' fractions the model ran at
     nuisance: dict = field(default_factory=dict)   # name -> (estimate, sigma, prior mean, prior sigma)
     reading_error_m: float = 0.0         # sigma_r: the jack record against the reading the loop closed on
+    reading_excess_m2: float = math.nan  # the rest's wobble beyond the spool noise, as sigma_r^2 (may be < 0)
     settled: bool = True                 # false: the fit with the reading error did not converge, the
                                          # first one stands (its magnitudes are not to be named)
     # The unit's first-stage unknowns as fitted, the damages total (the fault laws' fractions):
@@ -272,7 +275,11 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
     steps = np.concatenate([[config.difference_step] * 2, [NUISANCE_STEPS[n] for n in active], STATE_STEP,
                             np.full(lost_rest.size, SENSITIVITY_STEP_M)])
     lag_k = column.get("spool_lag_s")
-    energy = float(np.sum(rest_response(unit_physics, rate_hz, intra) ** 2))
+    answer = rest_response(unit_physics, rate_hz, intra)
+    energy = float(np.sum(answer ** 2))
+    # the rest's answer to a white reading error is a low-pass of it, correlated over ~(sum h)^2 / sum h^2
+    # samples: weighed as white, its variance at zero frequency, (sum h)^2 sigma_r^2, says what it is worth
+    low_frequency = float(np.sum(answer)) ** 2
 
     def gauss_newton(theta, state_free: bool, reading_error: float):
         """The fit from theta; (theta, (J'J)^-1, (theta, model jack, reading) over the horizon,
@@ -299,7 +306,13 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
                 weights = np.ones(n_dynamic + plateau.size + theta.size)
                 if reading_error > 0.0:     # the rest wobbles by the reading error's answer too
                     weights[:n_pre - burn_in] = plateau_sigma / math.sqrt(plateau_sigma ** 2
-                                                                          + reading_error ** 2 * energy)
+                                                                          + reading_error ** 2 * low_frequency)
+                    # and the answer to the rest's last readings dies away after the step
+                    heard = np.zeros(n_sim)
+                    heard[:n_pre] = 1.0
+                    tail = reading_error_variance(answer, heard)[n_pre:n_sim]
+                    weights[n_pre - burn_in:n_dynamic] = plateau_sigma / np.sqrt(plateau_sigma ** 2
+                                                                                 + reading_error ** 2 * tail)
                 jacobian *= weights[:, None]
                 s, top = s[0, burn_in:], top[0]
                 replayed = None
@@ -312,10 +325,15 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
             prior_residual = plateau_sigma * (prior_target - prior_rows @ theta)
             residual = np.concatenate([dynamic - s, plateau - top, prior_residual]) * weights
             delta, inverse_normal = _gauss_newton_step(jacobian, residual)
+            own = plateau_sigma * np.sqrt(np.maximum(np.diag(inverse_normal)[:2 + n_nuisance], 0.0))
+            # the step in each unknown's own sigmas: with a reading error weighed in, the feedback
+            # wire and the spool lag cycle as the damages do, and are judged the same way
+            judged = slice(0, 2 + n_nuisance) if state_free else slice(0, 2)
+            size = np.abs(delta[judged]) / np.maximum(own[judged], 1e-300) if state_free else np.abs(delta[:2])
             # a step that turns back on the last one without shrinking cycles about a kink of the
             # objective (the current's saturation): halve the steps from then on
-            raw = max(abs(delta[0]), abs(delta[1]))
-            turned, slow = float(delta[:2] @ last_delta[:2]) < 0.0, raw > 0.5 * previous
+            raw = float(np.max(size))
+            turned, slow = float(delta[judged] @ last_delta[judged]) < 0.0, raw > 0.5 * previous
             if turned and slow:
                 damping *= 0.5
             elif not turned:
@@ -328,9 +346,8 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
             moved = max([abs(delta[column[n]]) / NUISANCE_STEPS[n] * config.difference_step for n in active] + [0.0])
             # converged: the step below the tolerance, or below a hundredth of the damages' own
             # sigma (a noisy window's optimum is not worth finding to 1e-5 pp)
-            own = plateau_sigma * np.sqrt(np.maximum(np.diag(inverse_normal)[:2], 0.0))
-            close = np.all(np.abs(delta[:2]) < np.maximum(config.tolerance, config.sigma_tolerance * own))
-            if close and moved < config.tolerance:
+            close = np.all(np.abs(delta[:2]) < np.maximum(config.tolerance, config.sigma_tolerance * own[:2]))
+            if close and (moved < config.tolerance or (state_free and damping * raw < config.sigma_tolerance)):
                 break
             # far from the optimum, or closing in slowly: the Jacobian where theta is now
             if iteration >= 2 and (largest > config.rejacobian_step or (slow and not turned)):
@@ -352,8 +369,10 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
     # a reading error makes the rest wobble about the model; an offset (a spool sensor's bias)
     # is no wobble, and is left to the novelty test
     excess = (float(np.var(rest)) if rest.size else 0.0) - plateau_sigma ** 2
-    if rest.size and excess > (READING_ERROR_RATIO - 1.0) * plateau_sigma ** 2:
-        reading_error = math.sqrt(excess / energy)
+    # one rest's wobble is a noisy measure of sigma_r; a baseline that pooled its windows' knows it better
+    learned = unit.reading_error_m if unit is not None and unit.commissioned else 0.0
+    if learned > 0.0 or (rest.size and excess > (READING_ERROR_RATIO - 1.0) * plateau_sigma ** 2):
+        reading_error = learned if learned > 0.0 else math.sqrt(excess / energy)
         try:
             theta, inverse_normal, replayed, more, plateau_sigma = gauss_newton(theta, True, reading_error)
             state_free, iteration = True, iteration + more
@@ -384,6 +403,11 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
         by_error = reading_error ** 2 * reading_error_variance(rest_response(unit_physics, rate_hz, intra),
                                                                 open_inputs)
         extra = by_error if extra is None else extra + by_error
+        jack_extra = jack_answer_variance(final_physics, gains, horizon_command, replay, n_pre,
+                                          _state_offsets(theta_replayed, layout, state_free), intra, rate_hz,
+                                          reading_error)
+    else:
+        jack_extra = None
     jack_residual = jack_seen[burn_in:n_horizon] - model_jack[burn_in:]
     rest = jack_residual[:n_pre - burn_in]
     jack_residual = jack_residual - np.mean(rest[np.isfinite(rest)])
@@ -395,8 +419,8 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
                "jack_seen": jack_seen[:n_horizon], "spool": spool[:n_horizon], "model_spool": model_spool,
                "model_jack": model_jack, "physics": final_physics, "gains": gains, "intra_sample": intra,
                "spool_lag_s": lag_of(theta_replayed), "state_free": state_free, "theta": theta_replayed,
-               "jack_sigma_m": jack_sigma_m, "spool_extra_variance": extra, "state": _state_offsets(theta_replayed,
-                                                                                                  layout, state_free)}
+               "jack_sigma_m": jack_sigma_m, "spool_extra_variance": extra, "jack_extra_variance": jack_extra,
+               "state": _state_offsets(theta_replayed, layout, state_free)}
     return Refinement(clogging=clogging, gain_loss=gain_loss, covariance=covariance,
                       residual_sigma_m=residual_sigma, plateau_sigma_m=plateau_sigma,
                       samples=int(held_fit.size), iterations=iteration, spool_fit_residual_m=fitted,
@@ -404,7 +428,9 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
                       spool_fit_extra_variance=None if extra is None else extra[burn_in:n_pre + k_end],
                       spool_late_extra_variance=None if extra is None else extra[n_pre + k_end:],
                       total_damage=(float(theta[0]), float(theta[1])), nuisance=nuisance,
-                      reading_error_m=reading_error, settled=settled, unit_names=("clogging", "gain_loss", *active),
+                      jack_extra_variance=None if jack_extra is None else jack_extra[burn_in:],
+                      reading_error_m=reading_error, reading_excess_m2=excess / energy if rest.size else math.nan,
+                      settled=settled, unit_names=("clogging", "gain_loss", *active),
                       unit_estimate=theta[:2 + n_nuisance].copy(),
                       unit_covariance=covariance_all[:2 + n_nuisance, :2 + n_nuisance].copy(), horizon=horizon)
 

@@ -101,13 +101,16 @@ def late_fit(fit: Refinement, unit: UnitModel | None, jack_sigma_m: float, free:
     spool_var = fit.plateau_sigma_m ** 2 + (0.0 if h["spool_extra_variance"] is None
                                             else h["spool_extra_variance"][n_pre + k_end:])
     spool_sd = np.sqrt(np.broadcast_to(spool_var, (n - n_pre - k_end,)))
-    measured = np.concatenate([h["spool"][late] / spool_sd, h["jack_seen"][burn_in:n] / jack_sigma_m])
+    jack_extra = h.get("jack_extra_variance")      # the model jack's random walk on a reading error
+    jack_sd = np.sqrt(jack_sigma_m ** 2 + (0.0 if jack_extra is None else jack_extra[burn_in:n]))
+    jack_sd = np.broadcast_to(jack_sd, (n - burn_in,))
+    measured = np.concatenate([h["spool"][late] / spool_sd, h["jack_seen"][burn_in:n] / jack_sd])
     rows = np.isfinite(measured)
     n_spool = n - n_pre - k_end
-    offset = np.concatenate([np.zeros(n_spool), np.full(n - burn_in, 1.0 / jack_sigma_m)])
+    offset = np.concatenate([np.zeros(n_spool), 1.0 / jack_sd])
 
     def predicted(jack, spool):
-        return np.concatenate([spool[late] / spool_sd, jack[burn_in:] / jack_sigma_m])
+        return np.concatenate([spool[late] / spool_sd, jack[burn_in:] / jack_sd])
 
     point = {name: mean[name] for name in active}
     base = predicted(sensor_lag(h["model_jack"], mean["jack_lag_s"], period), h["model_spool"])
@@ -144,7 +147,7 @@ def late_fit(fit: Refinement, unit: UnitModel | None, jack_sigma_m: float, free:
     estimates = {name: (point[name], float(math.sqrt(covariance[k, k])), mean[name], sigma[name])
                  for k, name in enumerate(active)}
     spool_late = corrected[:n_spool] * spool_sd
-    jack_residual = corrected[n_spool:] * jack_sigma_m
+    jack_residual = corrected[n_spool:] * jack_sd
     return LateFit(spool_late, jack_residual, estimates, covariance[:len(active), :len(active)])
 
 
@@ -194,9 +197,11 @@ def novelty_test(fit: Refinement, jack_sigma_m: float, threshold: float = DEFAUL
         spool_sigma ** 2 + fit.spool_fit_extra_variance
     late_variance = spool_sigma ** 2 if fit.spool_late_extra_variance is None else \
         spool_sigma ** 2 + fit.spool_late_extra_variance
+    jack_variance = jack_sigma_m ** 2 if fit.jack_extra_variance is None else \
+        jack_sigma_m ** 2 + fit.jack_extra_variance
     for name, residual, variance in (("spool_fit", fit.spool_fit_residual_m, fit_variance),
                                      ("spool_late", late.spool_late_residual_m, late_variance),
-                                     ("jack", late.jack_residual_m, jack_sigma_m ** 2)):
+                                     ("jack", late.jack_residual_m, jack_variance)):
         value = _ratio(residual, variance)
         if value is not None:
             ratios[name] = value

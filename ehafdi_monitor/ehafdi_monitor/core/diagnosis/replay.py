@@ -96,14 +96,37 @@ def rest_response(params: EhaParameters, rate_hz: float, intra_sample: float = 1
     """h[k]: the spool's answer, k samples later, to a jack reading 1 m off at rest (dimensionless),
     for a healthy unit of these physics; the first stage is linear there, so the answer to any
     small reading error e is the convolution of e with h."""
+    return _rest_answers(params, rate_hz, intra_sample)[0]
+
+
+@functools.lru_cache(maxsize=32)
+def _rest_answers(params: EhaParameters, rate_hz: float, intra_sample: float) -> tuple:
     n = int(round(RESPONSE_S * rate_hz))
     constants, steps = replay_setup(params, rate_hz)
     record = np.zeros((2, n))
     record[1, 0] = SENSITIVITY_STEP_M
     gains = tuple(np.full(2, g) for g in fault_laws(params, 0.0, 0.0))
-    _, spool = model.replay(model.initial_state(2, 0.0), gains, constants, np.zeros((2, n)), steps, record,
-                            intra_sample)
-    return (spool[1] - spool[0]) / SENSITIVITY_STEP_M
+    jack, spool = model.replay(model.initial_state(2, 0.0), gains, constants, np.zeros((2, n)), steps, record,
+                               intra_sample)
+    return (spool[1] - spool[0]) / SENSITIVITY_STEP_M, (jack[1] - jack[0]) / SENSITIVITY_STEP_M
+
+
+ANSWER_ROWS = 16            # replays of a window on readings drawn about its record
+ANSWER_SEED = 20171226      # the same draws for every window: a window's answer is reproducible
+
+
+def jack_answer_variance(physics: EhaParameters, gains, command, feedback, n_pre: int, state_offsets,
+                         intra_sample: float, rate_hz: float, reading_error_m: float) -> np.ndarray:
+    """Per sample, the variance of the replayed jack over loop readings that differ from the
+    record by white noise of reading_error_m. The replay does not close on its own jack, so the
+    jack integrates its answer to each reading once it moves (at rest the friction holds it):
+    a random walk along the window, which a replay of drawn readings measures as it is."""
+    rng = np.random.default_rng(ANSWER_SEED)
+    feedback = np.asarray(feedback, dtype=float)
+    rows = feedback[None] + reading_error_m * rng.standard_normal((ANSWER_ROWS, feedback.size))
+    jack, _ = replay_rows(physics, gains, command, np.vstack([feedback[None], rows]), n_pre, state_offsets,
+                          intra_sample, rate_hz)
+    return np.mean((jack[1:] - jack[0]) ** 2, axis=0)
 
 
 def reading_error_variance(response: np.ndarray, open_inputs: np.ndarray) -> np.ndarray:
@@ -138,18 +161,28 @@ def replay_window(physics: EhaParameters, gains, command, feedback, n_pre: int, 
     """(jack, spool reading) of one replay of a window from rest: the loop closed on `feedback`,
     the step-instant state moved by state_offsets (spool, flapper); the reading is the spool
     through the physics' transducer low-pass."""
+    jack, reading = replay_rows(physics, gains, command, np.asarray(feedback, dtype=float)[None], n_pre,
+                                state_offsets, intra_sample, rate_hz)
+    return jack[0], reading[0]
+
+
+def replay_rows(physics: EhaParameters, gains, command, feedback, n_pre: int, state_offsets, intra_sample: float,
+                rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """replay_window for rows of feedback (rows, n) in one kernel call: (jack, spool reading) rows."""
     constants, steps = replay_setup(physics, rate_hz)
-    gains = tuple(np.atleast_1d(np.asarray(g, dtype=float)) for g in gains)
-    command, feedback = np.asarray(command, dtype=float)[None], np.asarray(feedback, dtype=float)[None]
-    state = model.initial_state(1, float(feedback[0, 0]))
+    feedback = np.ascontiguousarray(feedback, dtype=float)
+    m = feedback.shape[0]
+    gains = tuple(np.broadcast_to(np.atleast_1d(np.asarray(g, dtype=float)), (m,)).copy() for g in gains)
+    command = np.ascontiguousarray(np.broadcast_to(np.asarray(command, dtype=float), feedback.shape))
+    state = model.initial_state(m, float(feedback[0, 0]))
     if not any(state_offsets):
-        jack, _, reading = model.replay(state, gains, constants, np.ascontiguousarray(command), steps,
-                                        np.ascontiguousarray(feedback), intra_sample, readings=True)
-        return jack[0], reading[0]
+        jack, _, reading = model.replay(state, gains, constants, command, steps, feedback, intra_sample,
+                                        readings=True)
+        return jack, reading
     j1, _, r1 = model.replay(state, gains, constants, np.ascontiguousarray(command[:, :n_pre]), steps,
                              np.ascontiguousarray(feedback[:, :n_pre]), intra_sample, readings=True)
-    state[0, model.SPOOL] += state_offsets[0]
-    state[0, model.FLAPPER] += state_offsets[1]
+    state[:, model.SPOOL] += state_offsets[0]
+    state[:, model.FLAPPER] += state_offsets[1]
     j2, _, r2 = model.replay(state, gains, constants, np.ascontiguousarray(command[:, n_pre:]), steps,
                              np.ascontiguousarray(feedback[:, n_pre:]), intra_sample, readings=True)
-    return np.concatenate([j1[0], j2[0]]), np.concatenate([r1[0], r2[0]])
+    return np.hstack([j1, j2]), np.hstack([r1, r2])

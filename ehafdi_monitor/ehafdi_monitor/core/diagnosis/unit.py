@@ -58,6 +58,7 @@ class UnitModel:
     jack_noise_m: float = float("nan")   # the unit's acquisition noise at commissioning
     spool_noise_m: float = float("nan")
     notes: dict = field(default_factory=dict, compare=False)
+    reading_error_m: float = 0.0         # the jack record against the loop's own reading (0: the same)
 
     def value(self, name: str) -> float:
         return float(self.mean[INDEX[name]])
@@ -81,7 +82,8 @@ class UnitModel:
                 "covariance": [[float(v) for v in row] for row in self.covariance],
                 "commissioned": self.commissioned, "since": self.since, "windows": self.windows,
                 "model_id": self.model_id, "jack_noise_m": _finite_or_none(self.jack_noise_m),
-                "spool_noise_m": _finite_or_none(self.spool_noise_m), "notes": dict(self.notes)}
+                "spool_noise_m": _finite_or_none(self.spool_noise_m), "reading_error_m": float(self.reading_error_m),
+                "notes": dict(self.notes)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "UnitModel":
@@ -94,13 +96,21 @@ class UnitModel:
             raise ValueError("a baseline's mean and covariance must be finite, of the parameters' size")
         return cls(str(d["serial"]), mean, covariance, bool(d["commissioned"]), str(d.get("since", "")),
                    int(d.get("windows", 0)), str(d.get("model_id", "")),
-                   _nan_if_none(d.get("jack_noise_m")), _nan_if_none(d.get("spool_noise_m")), dict(d.get("notes", {})))
+                   _nan_if_none(d.get("jack_noise_m")), _nan_if_none(d.get("spool_noise_m")), dict(d.get("notes", {})),
+                   reading_error_m=_reading_error(d.get("reading_error_m", 0.0)))
 
 
 def bandwidth_hz(lag_s: float) -> float:
     """The bandwidth of a Butterworth transducer low-pass of that group delay (2 zeta / omega);
     0 (none) for a lag of a tenth of a microsecond or less."""
     return 0.0 if lag_s <= 1e-7 else 2.0 * SENSOR_DAMPING / (2.0 * math.pi * lag_s)
+
+
+def _reading_error(v) -> float:
+    value = float(v)
+    if not (math.isfinite(value) and 0.0 <= value < 1e-3):
+        raise ValueError(f"a baseline's reading error must be within 0-1 mm, got {v!r}")
+    return value
 
 
 def _finite_or_none(v):

@@ -21,6 +21,7 @@ from ehafdi_monitor.core.diagnosis.commissioning import (
     CommissioningError,
     WindowEstimate,
     commission,
+    commissionable,
     worn_reason,
 )
 from ehafdi_monitor.core.diagnosis.unit import UnitModel
@@ -98,7 +99,7 @@ class UnitState:
         if not self.commissioning or diagnosis is None:
             return CommissioningOutcome()
         self.seen += 1
-        if diagnosis.verdict == "diagnosed" and not diagnosis.commissioned:
+        if commissionable(diagnosis):
             try:
                 self.collecting.append(WindowEstimate.of_diagnosis(diagnosis))
             except CommissioningError:
