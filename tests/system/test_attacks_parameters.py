@@ -84,10 +84,14 @@ class Fuzzer:
         return self.observer.spin_until(lambda: all(c.service_is_ready() for c in self.clients.values()), timeout_s)
 
     def call(self, which: str, request, timeout_s: float = 10.0):
-        future = self.clients[which].call_async(request)
-        self.observer.spin_until(future.done, timeout_s)
-        assert future.done(), f"{which} got no reply within {timeout_s} s"
-        return future.result()
+        # a service can be ready before its reply reaches this client (Fast DDS matches the two
+        # topics of a service one after the other): a request lost so is asked once more
+        for _ in range(2):
+            future = self.clients[which].call_async(request)
+            if self.observer.spin_until(future.done, timeout_s):
+                return future.result()
+            self.clients[which].remove_pending_request(future)
+        raise AssertionError(f"{which} got no reply within 2 x {timeout_s} s")
 
     def table(self):
         from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters

@@ -78,3 +78,24 @@ def test_reset_and_resize():
 def test_counts_that_make_no_confirmation_are_refused(windows, votes):
     with pytest.raises(ValueError, match="confirmation"):
         check_confirmation(windows, votes)
+
+
+def test_real_diagnoses_of_a_unit_on_the_error_boundary_change_its_status_once_in_200_windows():
+    """A nominal unit with the paper's noise, clogging held at 15.0 % (levels 2 and 3: WARN and
+    ERROR) for 200 step tests, each diagnosed: the window's own status flips, the confirmed one
+    changes once."""
+    from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser, WindowTraces, default_model_path
+    from ehafdi_monitor.core.windows.windowing import features_of_window
+    from ehafdi_tools.offline import simulated_windows
+
+    diagnoser = Diagnoser.from_file(default_model_path())
+    c = LevelConfirmation()
+    for _ in range(5):
+        c.update(window(12.0, 2.0))                    # level 2 confirmed before the damage reaches 15 %
+    n = 200
+    diagnoses = [diagnoser.diagnose(features_of_window(w), WindowTraces.of_window(w))
+                 for _, w in simulated_windows(np.full(n, 0.15), np.full(n, 0.02), seed=np.arange(n) + 700,
+                                               noise_jack_m=10e-6, noise_spool_m=1e-6)]
+    per_window = [fault_level_status(d.clogging.level) for d in diagnoses if d.named]   # as one window said
+    assert np.count_nonzero(np.diff(per_window)) >= 10
+    assert changes(c, diagnoses)[1] <= 1
