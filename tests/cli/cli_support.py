@@ -91,6 +91,13 @@ def wait_until(predicate, timeout_s: float, period_s: float = 0.1) -> bool:
     return True
 
 
+def default_interrupt() -> None:
+    """In the child before exec: SIGINT as a terminal or ros2 launch gives it. A test run as a
+    background job (a CI script started with &) inherits SIGINT ignored, and a node signalled
+    before rclpy installs its handler would ignore it too."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 class Command:
     """One command line running in its own session, its output in a file."""
 
@@ -99,7 +106,7 @@ class Command:
         self.started = time.monotonic()
         with open(log, "wb") as out:
             self.popen = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                          env=env, start_new_session=True)
+                                          env=env, start_new_session=True, preexec_fn=default_interrupt)
         self.pid = self.popen.pid
 
     def output(self) -> str:

@@ -44,7 +44,9 @@ class NodeProcess:
     def start(self) -> None:
         # stderr to a file: a pipe nobody reads would block a chatty node
         self.log = open(os.devnull if os.environ.get("EHAFDI_TEST_QUIET_NODES") else _log_path(self.name), "ab")
-        self.process = subprocess.Popen(self.args, stdout=subprocess.DEVNULL, stderr=self.log)
+        # SIGINT as a terminal gives it, even when the tests run as a background job (which ignores it)
+        self.process = subprocess.Popen(self.args, stdout=subprocess.DEVNULL, stderr=self.log,
+                                        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
     @property
     def pid(self) -> int:
