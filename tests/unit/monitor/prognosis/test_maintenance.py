@@ -42,8 +42,22 @@ def grown(tracker, hours, start=0):
     return p
 
 
+def tracker_of(tmp_path):
+    return HealthTracker.for_actuator("eha", tmp_path, unit_serial="SN-1")
+
+
+def after_a_restart(tracker, tmp_path, hour):
+    """The tracker closed and opened again on its store, then one diagnosis at that hour: its prognosis."""
+    tracker.close()
+    again = tracker_of(tmp_path)
+    try:
+        return grown(again, [hour], start=hour)
+    finally:
+        again.close()
+
+
 def test_a_replaced_filter_restarts_the_clogging_trend_only_and_a_restart_keeps_it_so(tmp_path):
-    tracker = HealthTracker.for_actuator("eha", tmp_path, unit_serial="SN-1")
+    tracker = tracker_of(tmp_path)
     before = grown(tracker, range(10))
     assert before["clogging"].diagnoses_used == 10
     tracker.new_segments(maintenance(0).faults_reset, "maintenance", maintenance(0, "filter P/N 77").detail(),
@@ -54,22 +68,16 @@ def test_a_replaced_filter_restarts_the_clogging_trend_only_and_a_restart_keeps_
     assert after["gain_loss"].diagnoses_used == 13 and after["gain_loss"].segment == before["gain_loss"].segment
     events = [(e.kind, e.detail) for e in tracker.store.events("SN-1")]
     assert ("maintenance", "filter replaced: filter P/N 77") in events
-    tracker.close()
-    again = HealthTracker.for_actuator("eha", tmp_path, unit_serial="SN-1")
-    p = grown(again, [13], start=13)
+    p = after_a_restart(tracker, tmp_path, 13)
     assert (p["clogging"].diagnoses_used, p["gain_loss"].diagnoses_used) == (4, 14)
-    again.close()
 
 
 def test_a_restart_right_after_the_maintenance_does_not_resume_the_old_trend(tmp_path):
-    tracker = HealthTracker.for_actuator("eha", tmp_path, unit_serial="SN-1")
+    tracker = tracker_of(tmp_path)
     grown(tracker, range(10))
     tracker.new_segments(("gain_loss",), "maintenance", maintenance(1).detail(), 9.5 * 3600.0)
-    tracker.close()
-    again = HealthTracker.for_actuator("eha", tmp_path, unit_serial="SN-1")
-    p = grown(again, [10], start=10)
+    p = after_a_restart(tracker, tmp_path, 10)
     assert (p["clogging"].diagnoses_used, p["gain_loss"].diagnoses_used) == (11, 1)
-    again.close()
 
 
 def test_diagnoses_of_another_model_file_start_new_trends(tmp_path):
