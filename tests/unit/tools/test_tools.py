@@ -69,8 +69,10 @@ def test_bench_fleet_histories_resume_as_a_monitor_in_service(tmp_path):
         prognosis = tracker.prognoser.prognosis()
         for fault in ("clogging", "gain_loss"):
             p = prognosis[fault]
-            assert p.diagnoses_used == tracker.config.window     # a full window, no outliers, one segment
-            assert p.segment == 0 and p.outliers == 0
+            assert p.diagnoses_used == tracker.config.window     # a full window, one segment
+            # the stored magnitudes are clipped at 0 % like a diagnosis's: at 0 % their scatter is
+            # below the stated sigma, so a lone tail point may be held as an outlier
+            assert p.segment == 0 and p.outliers <= 1
             assert abs(p.damage_pct - actuator["simulator_node"][f"{fault}_pct"]) < 5 * p.damage_sigma_pct + 0.01
 
 

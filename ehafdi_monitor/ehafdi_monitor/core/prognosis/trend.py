@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Iterable, Mapping, Sequence
 
 import numba
@@ -57,9 +57,16 @@ OUTCOMES = (ACCEPTED, SUSPECT, NEW_SEGMENT, IGNORED)
 SEGMENT_START, SEGMENT_MAINTENANCE, SEGMENT_INCREASE, SEGMENT_CLOCK = (
     "start", "maintenance", "step_increase", "time_went_back")
 
-_SCATTER_GRID = np.array([0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0])  # x median sigma
+# the diagnoses' variance about the damage over their own sigma^2: 1/64 ... 1024 (their scatter
+# from an eighth to 32 times the sigma they state)
+_NOISE_GRID = 4.0 ** np.arange(-3, 6)
+# diffusion over the segment's mean rate: 0 and 4^-7 ... 1 x the largest event size
+_PROCESS_GRID = np.concatenate([[0.0], 4.0 ** np.arange(-7, 1)])
+_ALIVE_LOG = 25.0               # noise cells more than e^25 below the best one are not fitted
+_SCREEN_CELLS = 6               # growth cells of the coarse grid that screens the noise cells
+_HOLD_BACK = 0.02               # exponential probability an update between fits may hold back
+_DIFFUSION_PRIOR_POWER = 0.5    # the diffusion prior's weights: sqrt(q) to this power (_process_log_prior)
 _GROWTH_CELLS = 24
-_GATE_SAMPLES = 600
 _SCREEN_Z = 3.5              # fitted points beyond this (robust scale) get a leave-one-out test
 
 
@@ -84,6 +91,12 @@ class PrognosisConfig:
     refit_fraction: float = 0.05               # regrid (refit) once the diagnoses accepted since the
                                                # last fit reach this fraction of those fitted (0: every one)
     seed: int = 0
+    random_growth: bool = True                 # the damage grows at random about its trend (diffusion)
+    wear_events: float = 30.0                  # a life is at least this many wear events: the largest
+                                               # event is end_of_life_pct / wear_events
+    damage_floor_pct: float = 1.0              # nothing is predicted unless the damage exceeds this
+                                               # with probability 1 - significance (a fault counts
+                                               # from 1 % in the cascade's NN1)
 
     def __post_init__(self):
         problems = []
@@ -105,6 +118,10 @@ class PrognosisConfig:
             problems.append("horizon_h must be > 0 or None")
         if not 0.0 <= self.refit_fraction < 1.0:
             problems.append("refit_fraction must lie in [0, 1)")
+        if not self.wear_events >= 1:
+            problems.append("wear_events must be >= 1")
+        if not (math.isfinite(self.damage_floor_pct) and self.damage_floor_pct >= 0):
+            problems.append("damage_floor_pct must be finite and >= 0")
         if problems:
             raise ValueError("PrognosisConfig: " + "; ".join(problems))
 
@@ -149,7 +166,7 @@ class FaultPrognosis:
     model: str                                 # 'linear' | 'exponential' | 'none'
     model_probability: float                   # posterior probability of that model
     growth_per_h: float                        # k of the exponential model (0 for linear)
-    extra_scatter_pct: float                   # estimated scatter beyond the diagnoses' sigmas
+    noise_scale: float                         # the diagnoses' scatter about the damage over their sigma
     diagnoses_used: int                        # fitted in the current segment
     outliers: int                              # diagnoses rejected in the current segment
     segment: int                               # segments begun so far (0 = the first)
@@ -157,6 +174,8 @@ class FaultPrognosis:
     segment_reason: str
     thresholds: tuple = field(default_factory=tuple)   # ThresholdPrediction, sorted by threshold
     end_of_life_pct: float = 15.0
+    damage_low_pct: float = math.nan           # the damage's lower 95 % bound (its 5 % quantile)
+    diffusion_pct2_per_h: float = math.nan     # randomness of the growth: variance of the damage per hour
 
     @property
     def end_of_life(self) -> ThresholdPrediction:
@@ -183,20 +202,31 @@ class Prognosis:
 
 @dataclass(frozen=True)
 class _Posterior:
+    """The grid posterior of one segment about t_ref. Rows: the growth k (row 0 linear); columns:
+    the noise cells, each a noise factor f (a diagnosis of sigma s scatters about the damage with
+    variance f s^2) and a diffusion q (the variance per hour of the damage's own random growth at
+    t_ref, growing as the rate does: q e^(k tau)). In each cell,
+    (d, r) is Gaussian: d the damage at t_ref (the process, not the curve), r the rate then."""
     t_ref: float
     span: float
     growth: np.ndarray                         # k per grid row (row 0: linear)
-    scatter: np.ndarray                        # s_x per grid column
+    noise: np.ndarray                          # f per grid column
     weight: np.ndarray                         # posterior probability per cell (rows x cols)
     d_hat: np.ndarray
     r_hat: np.ndarray
     cov: np.ndarray                            # (rows, cols, 2, 2)
     p_linear: float
     t_first: float = math.nan                  # the first diagnosis fitted
+    process: np.ndarray | None = None          # q per cell (rows x cols) at t_ref; None: all 0
+    held_back: float = 0.0                     # exponential probability the last with_diagnosis held back
 
     @property
     def model(self) -> str:
         return LINEAR if self.p_linear >= 0.5 else EXPONENTIAL
+
+    @property
+    def diffusion(self) -> np.ndarray:
+        return np.zeros(self.weight.shape) if self.process is None else self.process
 
     def cells(self, averaging: bool) -> np.ndarray:
         """Cell weights used for prediction: the chosen model's, or both models'."""
@@ -218,10 +248,22 @@ class _Posterior:
             out += [m, math.sqrt(max(v, 0.0))]
         return out
 
+    def predictive(self, t_h: float, s: float) -> tuple:
+        """Mean and variance of a diagnosis at t_h (sigma s) under this posterior, both models by
+        their probability: the cells' mixture, with each cell's noise and, ahead of t_ref, the
+        random growth until t_h."""
+        p = self.at(t_h)
+        w = self.weight
+        spread = p.cov[..., 0, 0] + self.noise[None, :] * (s * s)
+        mean = float((w * p.d_hat).sum())
+        return mean, float((w * (spread + p.d_hat ** 2)).sum()) - mean * mean
+
     def at(self, t_ref: float) -> "_Posterior":
-        """The same posterior about another reference time. Each cell's trajectory is fixed by
+        """The same posterior about another reference time. Each cell's mean path is fixed by
         (d, r, k), so the damage and rate at t_ref are linear in those at self.t_ref:
-        d' = d + r (exp(k dt) - 1) / k, r' = r exp(k dt); the cell weights stay."""
+        d' = d + r (exp(k dt) - 1) / k, r' = r exp(k dt); ahead (dt > 0) the damage also takes the
+        random growth of the interval, variance q (exp(k dt) - 1) / k, and q grows to q exp(k dt).
+        The cell weights stay."""
         dt = float(t_ref) - self.t_ref
         if dt == 0.0:
             return self
@@ -235,27 +277,32 @@ class _Posterior:
         cov[..., 0, 1] = top[1] * grow
         cov[..., 1, 0] = grow * c[..., 1, 0] + grow * c[..., 1, 1] * phi
         cov[..., 1, 1] = grow * c[..., 1, 1] * grow
-        return _Posterior(t_ref=float(t_ref), span=self.span, growth=self.growth, scatter=self.scatter,
+        process = self.process
+        if process is not None and dt > 0:
+            cov[..., 0, 0] += process * phi
+            process = process * grow
+        return _Posterior(t_ref=float(t_ref), span=self.span, growth=self.growth, noise=self.noise,
                           weight=self.weight, d_hat=self.d_hat + phi * self.r_hat, r_hat=grow * self.r_hat,
-                          cov=cov, p_linear=self.p_linear, t_first=self.t_first)
+                          cov=cov, p_linear=self.p_linear, t_first=self.t_first, process=process)
 
     def with_diagnosis(self, t_h: float, y: float, s: float) -> "_Posterior":
-        """The posterior after one more diagnosis, on this fit's grid: in each cell the Gaussian
-        of (d, r) takes it as a Kalman update does, and the cell's weight is multiplied by the
-        diagnosis's predictive density there. Exact given the grid; the grid itself (k over
-        the span, the scatter over the median sigma) is renewed at the next fit."""
-        phi = _basis_samples(self.growth, float(t_h) - self.t_ref)[:, None]   # (rows, 1)
-        c = self.cov
-        ch0 = c[..., 0, 0] + phi * c[..., 0, 1]                  # C h, h = (1, phi)
-        ch1 = c[..., 1, 0] + phi * c[..., 1, 1]
-        variance = ch0 + phi * ch1 + s * s + self.scatter[None, :] ** 2
-        error = y - (self.d_hat + phi * self.r_hat)
+        """The posterior after one more diagnosis (later than t_ref), on this fit's grid: the
+        posterior is moved to t_h (the random growth of the interval with it), then in each cell
+        the Gaussian of (d, r) takes the diagnosis of d as a Kalman update does, and the cell's
+        weight is multiplied by the diagnosis's predictive density there. Exact given the grid;
+        the grid itself (k over the span, the noise cells over the data's scale) is renewed at the
+        next fit."""
+        p = self.at(max(float(t_h), self.t_ref))
+        c = p.cov
+        ch0, ch1 = c[..., 0, 0], c[..., 1, 0]                    # C h, h = (1, 0)
+        variance = ch0 + self.noise[None, :] * (s * s)
+        error = y - p.d_hat
         g0, g1 = ch0 / variance, ch1 / variance
         cov = c.copy()
         cov[..., 0, 0] -= g0 * ch0
-        cov[..., 0, 1] -= g0 * ch1
+        cov[..., 0, 1] -= g0 * c[..., 0, 1]
         cov[..., 1, 0] -= g1 * ch0
-        cov[..., 1, 1] -= g1 * ch1
+        cov[..., 1, 1] -= g1 * c[..., 0, 1]
         with np.errstate(divide="ignore"):
             log_weight = np.log(self.weight) - 0.5 * (error * error / variance + np.log(variance))
         weight = np.exp(log_weight - log_weight.max())
@@ -263,23 +310,25 @@ class _Posterior:
         # One diagnosis must not switch the model (fit_segment's single-point rule): until the
         # next fit, the exponential model keeps at most the probability it had without this one.
         p_exp_before = 1.0 - self.p_linear
+        held_back = 0.0
         if 0.0 < p_exp_before < 1.0 and weight[1:].sum() > p_exp_before:
+            held_back = float(weight[1:].sum()) - p_exp_before
             for rows, mass in ((slice(0, 1), 1.0 - p_exp_before), (slice(1, None), p_exp_before)):
                 shape = np.exp(log_weight[rows] - log_weight[rows].max())   # both models had mass
                 weight[rows] = mass * shape / shape.sum()
-        return _Posterior(t_ref=self.t_ref, span=max(self.span, float(t_h) - self.t_first), growth=self.growth,
-                          scatter=self.scatter, weight=weight, d_hat=self.d_hat + g0 * error,
-                          r_hat=self.r_hat + g1 * error, cov=cov, p_linear=float(weight[0].sum()),
-                          t_first=self.t_first)
+        return _Posterior(t_ref=p.t_ref, span=max(self.span, float(t_h) - self.t_first), growth=self.growth,
+                          noise=self.noise, weight=weight, d_hat=p.d_hat + g0 * error,
+                          r_hat=p.r_hat + g1 * error, cov=cov, p_linear=float(weight[0].sum()),
+                          t_first=self.t_first, process=p.process, held_back=held_back)
 
     def sample(self, n: int, rng: np.random.Generator, averaging: bool):
-        """(d, r, k, s_x) samples: a cell by its weight, then (d, r) from its Gaussian."""
+        """(d, r, k, f, q) samples: a cell by its weight, then (d, r) from its Gaussian."""
         return self.sample_with(draws(n, rng), averaging)
 
     def sample_with(self, random, averaging: bool):
         """sample() from given random numbers (from draws()): the same numbers give samples that
         move smoothly with the posterior."""
-        u, z1, z2 = random
+        u, z1, z2 = random[:3]
         n = u.size
         cdf = np.cumsum(self.cells(averaging).ravel())
         # sorted uniforms: the samples in each cell are the uniforms below its cdf
@@ -288,12 +337,13 @@ class _Posterior:
         idx = np.repeat(np.arange(cdf.size), counts)
         columns = self.weight.shape[1]
         d, r = _cell_samples(idx, z1, z2, self.d_hat.ravel(), self.r_hat.ravel(), self.cov.reshape(-1, 2, 2))
-        return d, r, self.growth[idx // columns], self.scatter[idx % columns]
+        return d, r, self.growth[idx // columns], self.noise[idx % columns], self.diffusion.ravel()[idx]
 
 
 def draws(n: int, rng: np.random.Generator) -> tuple:
-    """The random numbers of n posterior samples: sorted uniforms (the cell), two normals."""
-    return np.sort(rng.random(n)), rng.standard_normal(n), rng.standard_normal(n)
+    """The random numbers of n posterior samples: sorted uniforms (the cell), two normals (d, r),
+    and a normal and a uniform for the random growth's first passage."""
+    return np.sort(rng.random(n)), rng.standard_normal(n), rng.standard_normal(n), rng.standard_normal(n), rng.random(n)
 
 
 def _basis(k: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -306,29 +356,131 @@ def _basis(k: np.ndarray, tau: np.ndarray) -> np.ndarray:
     return np.where(np.expand_dims(k, -1) == 0.0, np.broadcast_to(tau, phi.shape), phi)
 
 
-def _grid_fit(tau, yc, w, growth, log_prior_growth, scatter):
-    """Per (k, s_x) cell: weighted least squares of (d, r), log posterior and covariance."""
+def _grid_fit(tau, yc, s2, growth, log_prior_growth, noise, process, active=None):
+    """Per (k, noise) cell: generalised least squares of (d, r) with the damage's random growth
+    in the covariance, the log posterior and the covariance of (d, r). The noise cells are the
+    noise factors (outer) times the diffusion values (inner); q = 0 is weighted least squares.
+    active: the noise cells to fit (None: all); the others get no probability."""
     phi = _basis(growth, tau)                                  # (K, n)
-    sw, swy, swyy = w.sum(1), w @ yc, w @ (yc * yc)            # (X,)
-    swp, swpp, swpy = phi @ w.T, (phi ** 2) @ w.T, phi @ (w * yc).T   # (K, X)
-    det = np.maximum(sw * swpp - swp ** 2, 1e-300)
-    d_hat = (swpp * swy - swp * swpy) / det
-    r_hat = (sw * swpy - swp * swy) / det
-    chi2 = np.maximum(swyy - d_hat * swy - r_hat * swpy, 0.0)
-    log_evidence = -0.5 * chi2 + 0.5 * np.log(w).sum(1) - 0.5 * np.log(det)
-    log_post = log_evidence + log_prior_growth[:, None] - math.log(scatter.size)
+    columns = noise.size * process.size
+    on = np.ones(columns, dtype=np.bool_) if active is None else active
+    sums = _process_sums(yc, s2, phi, noise, process, _rate_shape(growth, tau), on)      # (7, K, X, Q)
+    sy, shy0, shy1, sh00, sh01, sh11, logdet = (a.reshape(growth.size, -1) for a in sums)
+    det = np.maximum(sh00 * sh11 - sh01 ** 2, 1e-300)
+    d_hat = (sh11 * shy0 - sh01 * shy1) / det
+    r_hat = (sh00 * shy1 - sh01 * shy0) / det
+    chi2 = np.maximum(sy - d_hat * shy0 - r_hat * shy1, 0.0)
+    log_evidence = -0.5 * chi2 - 0.5 * logdet - 0.5 * np.log(det)
+    log_prior_noise = np.tile(_process_log_prior(process), noise.size) - math.log(noise.size)
+    log_post = log_evidence + log_prior_growth[:, None] + log_prior_noise[None, :]
     cov = np.empty(det.shape + (2, 2))
-    cov[..., 0, 0], cov[..., 1, 1] = swpp / det, sw / det
-    cov[..., 0, 1] = cov[..., 1, 0] = -swp / det
+    cov[..., 0, 0], cov[..., 1, 1] = sh11 / det, sh00 / det
+    cov[..., 0, 1] = cov[..., 1, 0] = -sh01 / det
+    log_post[:, ~on] = -np.inf
     return log_post, d_hat, r_hat, cov
+
+
+@numba.njit(cache=True)
+def _process_sums(y, s2, phi, noise, process, shape, active):
+    """The sufficient sums of the generalised least squares of y = d + r phi + W + e, per cell
+    (k row, noise factor, diffusion): W the random growth pinned at the reference (W = 0 there), of
+    variance q (-phi) at a diagnosis before it (independent increments in the operational time
+    phi), e the diagnosis noise, variance noise s2. q is the diffusion value times the row's
+    shape (the rate at the reference over its mean over the diagnoses). A Kalman filter on W runs from the reference back
+    to the oldest diagnosis over y and both columns of the design (1, phi) at once (the augmented
+    filter of de Jong 1991): the sums of their innovations' products over the innovation variance,
+    and the log determinant of the covariance. Needs tau <= 0 in time order. Inactive cells
+    (active, per noise cell) are left at zero."""
+    rows, n = phi.shape
+    out = np.zeros((7, rows, noise.size, process.size))
+    for a in range(rows):
+        for b in range(noise.size):
+            for c in range(process.size):
+                if not active[b * process.size + c]:
+                    continue
+                q = process[c] * shape[a]
+                var, my, m1, m2, u_prev = 0.0, 0.0, 0.0, 0.0, 0.0
+                sy = shy0 = shy1 = sh00 = sh01 = sh11 = logdet = 0.0
+                product = 1.0                      # of the innovation variances, taken to the log in chunks
+                for i in range(n - 1, -1, -1):
+                    u = -phi[a, i]
+                    if u > u_prev:
+                        var += q * (u - u_prev)
+                        u_prev = u
+                    e2 = s2[i] * noise[b]
+                    f = var + e2
+                    inv = 1.0 / f
+                    vy, v1, v2 = y[i] - my, 1.0 - m1, phi[a, i] - m2
+                    sy += vy * vy * inv
+                    shy0 += v1 * vy * inv
+                    shy1 += v2 * vy * inv
+                    sh00 += v1 * v1 * inv
+                    sh01 += v1 * v2 * inv
+                    sh11 += v2 * v2 * inv
+                    product *= f
+                    if product > 1e150 or product < 1e-150:
+                        logdet += math.log(product)
+                        product = 1.0
+                    gain = var * inv
+                    my += gain * vy
+                    m1 += gain * v1
+                    m2 += gain * v2
+                    var = var * e2 * inv
+                logdet += math.log(product)
+                out[0, a, b, c], out[1, a, b, c], out[2, a, b, c] = sy, shy0, shy1
+                out[3, a, b, c], out[4, a, b, c], out[5, a, b, c], out[6, a, b, c] = sh00, sh01, sh11, logdet
+    return out
+
+
+def _process_log_prior(process: np.ndarray) -> np.ndarray:
+    """Prior of the diffusion values: weights in proportion to q^(1/4) on the geometric grid (q = 0
+    weighted as the first value), half-way in log between a prior uniform in log q and one uniform
+    in sqrt(q). Uniform in log q pulls the diffusion to zero where the diagnoses cannot tell it from
+    their noise (Gelman 2006), and with it the end-of-life intervals of a rough growth; uniform in
+    sqrt(q) pushes it up to the grid's top there, widening the intervals of smooth growth and
+    letting a window just under the gate move the damage now."""
+    if process.size == 1:
+        return np.zeros(1)
+    sd = np.sqrt(process)
+    weight = np.where(process > 0, sd ** _DIFFUSION_PRIOR_POWER, sd[1] ** _DIFFUSION_PRIOR_POWER)
+    return np.log(weight / weight.sum())
+
+
+def _process_grid(t: np.ndarray, y: np.ndarray, s: np.ndarray, config: PrognosisConfig) -> np.ndarray:
+    """The diffusion values of the grid (the variance per hour of the damage's random growth,
+    averaged over the diagnoses). Wear is many small events: a gamma process of mean rate r and
+    event size b has the variance rate b r. The largest event is a wear_events-th of the end of
+    life (a life of fewer events is a shock, which a segment handles), r the segment's mean rate
+    (its straight-line slope); no growth, no randomness (q = 0 only)."""
+    if not config.random_growth:
+        return np.zeros(1)
+    w = 1.0 / (s * s)
+    tm = float((w * t).sum() / w.sum())
+    slope = float((w * (t - tm) * y).sum() / (w * (t - tm) ** 2).sum())
+    cap = config.end_of_life_pct / config.wear_events * max(slope, 0.0)
+    return cap * _PROCESS_GRID if cap > 0 else np.zeros(1)
+
+
+def _rate_shape(growth: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Per growth row: the rate at the reference over its mean over the diagnoses (1 for the
+    linear row), so that a diffusion value is the mean over the diagnoses in every row."""
+    lo, hi = float(tau.min()), float(tau.max())
+    out = np.ones(growth.size)
+    k = growth[growth > 0]
+    if k.size and hi > lo:
+        out[growth > 0] = k * (hi - lo) / (np.exp(np.clip(k * hi, -700, 700)) - np.exp(np.clip(k * lo, -700, 700)))
+    return out
 
 
 def fit_segment(t_h, damage_pct, sigma_pct, t_ref: float, config: PrognosisConfig,
                 robust_model: bool = True) -> _Posterior:
-    """The grid posterior of one segment's diagnoses (at least two distinct times).
+    """The grid posterior of one segment's diagnoses (at least two distinct times, in time order,
+    none after t_ref).
 
     The growth grid is refined around the posterior mass until it spans enough cells, so a
     sharp posterior in k is not collapsed onto one cell (which would make intervals too narrow).
+    Only the noise cells that a coarse grid (linear and _SCREEN_CELLS growth cells) leaves alive
+    (within e^25 of the best) are fitted.
     """
     t = np.asarray(t_h, dtype=float)
     y = np.asarray(damage_pct, dtype=float)
@@ -338,12 +490,20 @@ def fit_segment(t_h, damage_pct, sigma_pct, t_ref: float, config: PrognosisConfi
     if n < 2 or span <= 0.0:
         raise ValueError("fit_segment needs at least two diagnoses at different times")
     tau = t - t_ref
-    scatter = float(np.median(s)) * _SCATTER_GRID
-    w = 1.0 / (s[None, :] ** 2 + scatter[:, None] ** 2)        # (X, n)
+    noise = _NOISE_GRID
+    process = _process_grid(t, y, s, config)
     y0 = float(np.median(y))                                   # centred: chi2 without cancellation
     yc = y - y0
+    s2 = s * s
     u_max = config.max_growth_over_span
     lo, hi, cells = 0.0, u_max, (_GROWTH_CELLS if n >= config.min_exponential_diagnoses else 0)
+    active = None
+    if process.size > 1:
+        # the noise cells that can carry mass, from the linear model and a coarse growth grid
+        u = u_max * (np.arange(_SCREEN_CELLS if cells else 0) + 0.5) / _SCREEN_CELLS
+        screen, *_ = _grid_fit(tau, yc, s2, np.concatenate([[0.0], u / span]), np.zeros(u.size + 1), noise, process)
+        best = screen.max(0)
+        active = best >= best.max() - _ALIVE_LOG
     for _ in range(4):
         width = (hi - lo) / max(cells, 1)
         u = lo + width * (np.arange(cells) + 0.5)
@@ -351,7 +511,7 @@ def fit_segment(t_h, damage_pct, sigma_pct, t_ref: float, config: PrognosisConfi
         log_prior = np.full(growth.shape, math.log(config.linear_prior))
         # prior density of u uniform on (0, u_max]: each cell carries width / u_max
         log_prior[1:] = math.log(1.0 - config.linear_prior) + math.log(width / u_max)
-        log_post, d_hat, r_hat, cov = _grid_fit(tau, yc, w, growth, log_prior, scatter)
+        log_post, d_hat, r_hat, cov = _grid_fit(tau, yc, s2, growth, log_prior, noise, process, active)
         if cells == 0:
             break
         exp_mass = np.exp(log_post[1:] - log_post[1:].max()).sum(1)
@@ -362,15 +522,23 @@ def fit_segment(t_h, damage_pct, sigma_pct, t_ref: float, config: PrognosisConfi
         cells = 32
     weight = np.exp(log_post - log_post.max())
     weight /= weight.sum()
+    columns = np.repeat(noise, process.size)                   # each column's noise factor, and its diffusion
+    diffusion = np.tile(process, noise.size)[None, :] * _rate_shape(growth, tau)[:, None]
     if robust_model and cells and n > config.min_exponential_diagnoses and weight[1:].sum() > 1e-3:
-        weight = _single_point_proof(weight, log_post, t, y, s, t_ref, tau, growth, scatter, d_hat + y0,
-                                     r_hat, config)
-    return _Posterior(t_ref=float(t_ref), span=span, growth=growth, scatter=scatter, weight=weight,
-                      d_hat=d_hat + y0, r_hat=r_hat, cov=cov, p_linear=float(weight[0].sum()),
-                      t_first=float(t.min()))
+        def p_linear_without(keep):          # on this fit's grid
+            lp, *_ = _grid_fit(tau[keep], yc[keep], s2[keep], growth, log_prior, noise, process, active)
+            w = np.exp(lp - lp.max())
+            return float(w[0].sum() / w.sum())
+        weight = _single_point_proof(weight, log_post, t, y, s, tau, growth, columns, d_hat + y0, r_hat,
+                                     p_linear_without)
+    kept = np.flatnonzero(weight.max(0) > 0.0)                 # the noise cells with mass: less to move
+    return _Posterior(t_ref=float(t_ref), span=span, growth=growth, noise=columns[kept], weight=weight[:, kept],
+                      d_hat=d_hat[:, kept] + y0, r_hat=r_hat[:, kept], cov=cov[:, kept],
+                      p_linear=float(weight[0].sum()), t_first=float(t.min()),
+                      process=diffusion[:, kept] if config.random_growth else None)
 
 
-def _single_point_proof(weight, log_post, t, y, s, t_ref, tau, growth, scatter, d_hat, r_hat, config):
+def _single_point_proof(weight, log_post, t, y, s, tau, growth, noise, d_hat, r_hat, p_linear_without):
     """The exponential model's probability once the diagnosis that most favours it is left out,
     if lower: one window (a last point has the most leverage on curvature) must not switch
     the model. The (d, r) posteriors per cell keep every diagnosis."""
@@ -379,12 +547,12 @@ def _single_point_proof(weight, log_post, t, y, s, t_ref, tau, growth, scatter, 
     i_exp += 1
     r_lin = y - d_hat[0, i_lin] - r_hat[0, i_lin] * tau
     r_exp = y - d_hat[i_exp, j_exp] - r_hat[i_exp, j_exp] * _basis(growth[i_exp:i_exp + 1], tau)[0]
-    gain = (r_lin ** 2 / (s ** 2 + scatter[i_lin] ** 2) - r_exp ** 2 / (s ** 2 + scatter[j_exp] ** 2))
+    gain = r_lin ** 2 / (s ** 2 * noise[i_lin]) - r_exp ** 2 / (s ** 2 * noise[j_exp])
     keep = np.arange(t.size) != int(np.argmax(gain))
     if np.ptp(t[keep]) <= 0:
         return weight
     p_exp = float(weight[1:].sum())
-    p_exp_without = 1.0 - fit_segment(t[keep], y[keep], s[keep], t_ref, config, robust_model=False).p_linear
+    p_exp_without = 1.0 - p_linear_without(keep)
     if p_exp_without >= p_exp:
         return weight
     # each model's cells keep their shape (from log_post: a model's weights may underflow to 0)
@@ -395,26 +563,44 @@ def _single_point_proof(weight, log_post, t, y, s, t_ref, tau, growth, scatter, 
     return out / out.sum()
 
 
-def crossing_times(threshold_pct: float, d, r, k) -> np.ndarray:
+def crossing_times(threshold_pct: float, d, r, k, q=None, random=None) -> np.ndarray:
     """Time from t_ref at which each sampled trajectory reaches threshold_pct: +inf if it never
-    does (rate <= 0), -inf if it lies below the threshold at every past time."""
-    d, r, k = (np.ascontiguousarray(a, dtype=float) for a in (d, r, k))
-    return _crossing_times(float(threshold_pct), d.ravel(), r.ravel(), k.ravel()).reshape(d.shape)
+    does (rate <= 0), -inf if it lies below the threshold at every past time. With a diffusion q
+    (variance per hour of the damage's random growth, growing as the rate does) the time is the
+    first passage of the random growth: in the operational time w = (exp(k tau) - 1) / k the
+    damage is d + r w plus a Brownian motion of variance q w, whose first passage to a gap g is
+    inverse Gaussian of mean g / r and shape g^2 / q; random: (normal, uniform) per sample for
+    drawing it (Michael, Schucany and Haas 1976). Without q, the mean path's crossing."""
+    d, r, k = (np.ascontiguousarray(a, dtype=float).ravel() for a in (d, r, k))
+    if q is None:
+        q, z, u = np.zeros(d.size), np.zeros(d.size), np.zeros(d.size)
+    else:
+        q = np.ascontiguousarray(q, dtype=float).ravel()
+        z, u = (np.ascontiguousarray(a, dtype=float).ravel() for a in random)
+    return _crossing_times(float(threshold_pct), d, r, k, q, z, u).reshape(np.shape(d))
 
 
 # Compiled: the forecast of every fault runs these on its 2,000 samples at each diagnosis, where
 # numpy's masks and temporaries cost several times the arithmetic.
 
 @numba.njit(cache=True)
-def _crossing_times(threshold, d, r, k):
+def _crossing_times(threshold, d, r, k, q, z, u):
     out = np.full(d.size, np.inf)
     for i in range(d.size):
         if r[i] > 0.0:
             gap = threshold - d[i]
+            w = gap / r[i]
+            if gap > 0.0 and q[i] > 0.0:
+                shape = gap * gap / q[i]
+                y = z[i] * z[i]
+                w = w + (w * w * y - w * math.sqrt(4.0 * w * shape * y + w * w * y * y)) / (2.0 * shape)
+                w = max(w, 1e-300)
+                if u[i] > (gap / r[i]) / (gap / r[i] + w):
+                    w = (gap / r[i]) ** 2 / w
             if k[i] == 0.0:
-                out[i] = gap / r[i]
+                out[i] = w
             elif k[i] > 0.0:
-                arg = 1.0 + k[i] * gap / r[i]
+                arg = 1.0 + k[i] * w
                 out[i] = math.log(arg) / k[i] if arg > 0.0 else -np.inf
     return out
 
@@ -423,7 +609,8 @@ def warm_up() -> None:
     """Load the compiled forecast helpers now, not at a monitor's first prognosis (a few tenths
     of a second from numba's cache)."""
     one = np.ones(1)
-    _crossing_times(2.0, one, one, one)
+    _crossing_times(2.0, one, one, one, one, one, one)
+    _process_sums(one, one, -np.ones((1, 1)), one, one, one, np.ones(1, dtype=np.bool_))
     _cell_samples(np.zeros(1, dtype=np.int64), one, one, one, one, np.ones((1, 2, 2)))
 
 
@@ -472,7 +659,6 @@ class FaultPrognoser:
         self._suspects: deque = deque(maxlen=self.config.window)
         self.outliers = 0
         self._posterior: _Posterior | None = None
-        self._gate = None
         self._since_fit = 0                    # diagnoses accepted since the last fit
         self._fit_seed: list = []
         self._fit_draws = None                 # the forecast's random numbers, per fit
@@ -493,13 +679,9 @@ class FaultPrognoser:
         last = self._t[-1] if self._t else math.nan
         return [self.config.seed, salt, len(self._t), micro(last), micro(self.segment_start_h)]
 
-    def _rng(self, salt: int) -> np.random.Generator:
-        return np.random.default_rng(self._seed(salt))
-
     def _refit(self) -> None:
         t = np.fromiter(self._t, float)
         self._posterior = None
-        self._gate = None
         self._forecast = None
         self._since_fit = 0
         self._fit_seed = self._seed(3)
@@ -508,16 +690,11 @@ class FaultPrognoser:
         if t.size >= 2 and t.max() > t.min():
             self._posterior = fit_segment(t, np.fromiter(self._y, float), np.fromiter(self._s, float),
                                           t_ref=float(t[-1]), config=self.config)
-            d, r, k, sx = self._posterior.sample(_GATE_SAMPLES, self._rng(1), averaging=True)
-            self._gate = (d, r, k, sx)
 
-    def _predictive_z(self, t_h: float, y: float, s: float, gate=None, t_ref=None) -> float:
-        gate = gate or self._gate
-        t_ref = self._posterior.t_ref if t_ref is None else t_ref
-        d, r, k, sx = gate
-        m = d + r * _basis_samples(k, t_h - t_ref)
-        var = float(np.var(m)) + float(np.mean(sx ** 2)) + s * s
-        return (y - float(np.mean(m))) / math.sqrt(var)
+    def _predictive_z(self, t_h: float, y: float, s: float, posterior: _Posterior | None = None) -> float:
+        """How far a diagnosis lies from the posterior's prediction, in predictive sigmas."""
+        mean, variance = (posterior or self._posterior).predictive(t_h, s)
+        return (y - mean) / math.sqrt(max(variance, 1e-300))
 
     # -- input ---------------------------------------------------------------------------
 
@@ -540,7 +717,7 @@ class FaultPrognoser:
         self.updates += 1
         if math.isnan(self.segment_start_h):
             self.segment_start_h = t_h
-        if self._gate is None or len(self._t) < 3:
+        if self._posterior is None or len(self._t) < 3:
             return self._accept(t_h, y, s)
         z = self._predictive_z(t_h, y, s)
         if abs(z) <= self.config.outlier_z:
@@ -568,22 +745,32 @@ class FaultPrognoser:
         self._since_fit += 1
         # A few new diagnoses among hundreds barely move the grid the fit chose: until they are
         # a fraction of those fitted, each is taken into the last fit's grid exactly
-        # (_Posterior.with_diagnosis), and the gate keeps the last fit's samples.
-        if self._posterior is None or self._since_fit >= self.config.refit_fraction * len(self._t):
+        # (_Posterior.with_diagnosis).
+        # A diagnosis that would raise the exponential model's probability is refitted at once:
+        # between fits the single-point rule holds it back, and a growth turning exponential
+        # would be followed late.
+        updated = None
+        if self._posterior is not None and self._since_fit < self.config.refit_fraction * len(self._t):
+            updated = self._posterior.with_diagnosis(t_h, y, s)
+        if updated is None or updated.held_back > _HOLD_BACK:
             self._refit()
             self._recheck()
         else:
-            self._posterior = self._posterior.with_diagnosis(t_h, y, s)
+            self._posterior = updated
         return ACCEPTED
 
     def _recheck(self) -> None:
         """Leave-one-out test of the worst fitted point (catches outliers fitted before the
-        gate had enough data); at most two removals per update."""
+        gate had enough data); at most two removals per update. The test is made against a
+        smooth trend, the model without random growth, whose scatter takes up the wander of a
+        rough growth: the random growth could explain a lone wild point at either end of the
+        history (the first ones, which the gate never saw, most of all)."""
+        smooth = replace(self.config, random_growth=False)
         for _ in range(2):
-            p = self._posterior
-            if p is None or len(self._t) < 5:
+            if self._posterior is None or len(self._t) < 5:
                 return
             t, y, s = (np.fromiter(q, float) for q in (self._t, self._y, self._s))
+            p = fit_segment(t, y, s, t_ref=float(t[-1]), config=smooth)
             i0 = int(np.unravel_index(np.argmax(p.weight), p.weight.shape)[0])
             resid = y - (p.d_hat.ravel()[np.argmax(p.weight)]
                          + p.r_hat.ravel()[np.argmax(p.weight)] * _basis(p.growth[i0:i0 + 1], t - p.t_ref)[0])
@@ -596,9 +783,8 @@ class FaultPrognoser:
             keep = np.arange(t.size) != worst
             if np.ptp(t[keep]) <= 0:
                 return
-            loo = fit_segment(t[keep], y[keep], s[keep], t_ref=float(t[-1]), config=self.config)
-            gate = loo.sample(_GATE_SAMPLES, self._rng(2), averaging=True)
-            z_loo = self._predictive_z(t[worst], y[worst], s[worst], gate, loo.t_ref)
+            loo = fit_segment(t[keep], y[keep], s[keep], t_ref=float(t[-1]), config=smooth)
+            z_loo = self._predictive_z(t[worst], y[worst], s[worst], loo)
             if abs(z_loo) <= self.config.outlier_z:
                 return
             for q in (self._t, self._y, self._s):
@@ -612,7 +798,7 @@ class FaultPrognoser:
             return False
         last = list(self._suspects)[-n:]
         stuck = len(self._suspects) >= 4 * n      # never stay blind: a long run of suspects is a change
-        if not stuck and (len({z > 0 for *_, z in last}) != 1 or not _agree(last, self._gate)):
+        if not stuck and (len({z > 0 for *_, z in last}) != 1 or not _agree(last, self._posterior)):
             return False
         self.outliers += len(self._suspects) - n
         above = sum(z > 0 for *_, z in last) * 2 > n
@@ -645,8 +831,9 @@ class FaultPrognoser:
             return FaultPrognosis(damage_pct=float(damage), damage_sigma_pct=float(sigma),
                                   rate_pct_per_h=math.nan, rate_sigma_pct_per_h=math.nan, model=NO_MODEL,
                                   model_probability=math.nan, growth_per_h=math.nan,
-                                  extra_scatter_pct=math.nan, thresholds=thresholds, **base)
-        damage, damage_sigma, rate, rate_sigma = p.at(now).moments(cfg.model_averaging)
+                                  noise_scale=math.nan, thresholds=thresholds, **base)
+        moved = p.at(now)
+        damage, damage_sigma, rate, rate_sigma = moved.moments(cfg.model_averaging)
         w = p.cells(cfg.model_averaging)
         forecast = self._forecast_of(p)
         thresholds = tuple(self._threshold(h, forecast, now, damage, n) for h in cfg.all_thresholds_pct)
@@ -656,7 +843,9 @@ class FaultPrognoser:
             rate_sigma_pct_per_h=rate_sigma, model=model,
             model_probability=p.p_linear if model == LINEAR else 1.0 - p.p_linear,
             growth_per_h=float((w.sum(1) * p.growth).sum()),
-            extra_scatter_pct=float((w.sum(0) * p.scatter).sum()), thresholds=thresholds, **base)
+            noise_scale=float((w.sum(0) * np.sqrt(p.noise)).sum()), thresholds=thresholds,
+            damage_low_pct=forecast.damage_low + (damage - forecast.damage_mean),
+            diffusion_pct2_per_h=float((w * moved.diffusion).sum()), **base)
 
     def _forecast_of(self, p: _Posterior) -> "_Forecast":
         """The crossing quantiles of the posterior p, from random numbers drawn once per fit."""
@@ -664,12 +853,13 @@ class FaultPrognoser:
             cfg = self.config
             if self._fit_draws is None:   # drawn once per fit, seeded as it was fitted
                 self._fit_draws = draws(cfg.samples, np.random.default_rng(self._fit_seed))
-            d, r, k, _ = p.sample_with(self._fit_draws, cfg.model_averaging)
+            d, r, k, _, q = p.sample_with(self._fit_draws, cfg.model_averaging)
             crossings = {}
             for h in cfg.all_thresholds_pct:
-                tau = np.sort(crossing_times(h, d, r, k))
+                tau = np.sort(crossing_times(h, d, r, k, q, self._fit_draws[3:]))
                 crossings[h] = tuple(float(tau[min(int(q * tau.size), tau.size - 1)]) for q in (0.05, 0.5, 0.95))
-            self._forecast = _Forecast(p, float(np.mean(r > 0)), crossings)
+            self._forecast = _Forecast(p, float(np.mean(r > 0)), crossings, float(np.mean(d > cfg.damage_floor_pct)),
+                                       float(np.quantile(d, 0.05)), float(np.mean(d)))
         return self._forecast
 
     def _threshold(self, h, forecast: "_Forecast", now, damage, n) -> ThresholdPrediction:
@@ -682,6 +872,8 @@ class FaultPrognoser:
 
         if n < cfg.min_diagnoses:
             return nothing(f"too few diagnoses ({n} < {cfg.min_diagnoses})")
+        if forecast.p_damage < 1.0 - cfg.significance:
+            return nothing(f"no significant damage (P(damage > {cfg.damage_floor_pct:g} %) = {forecast.p_damage:.2f})")
         if forecast.p_growth < 1.0 - cfg.significance:
             return nothing(f"no significant growth (P(rate > 0) = {forecast.p_growth:.2f})")
         q05, q50, q95 = forecast.crossings[h]
@@ -702,14 +894,20 @@ class _Forecast:
     posterior: _Posterior
     p_growth: float                            # P(rate > 0)
     crossings: dict                            # threshold -> (q05, q50, q95) h after posterior.t_ref
+    p_damage: float = 1.0                      # P(damage > the floor)
+    damage_low: float = math.nan               # 5 % quantile of the damage samples
+    damage_mean: float = math.nan
 
 
-def _agree(suspects, gate) -> bool:
-    """Do the suspects lie on one straight line, within their noise (the new level may already
-    be growing)? Random wild windows almost never do."""
+def _agree(suspects, posterior: _Posterior | None) -> bool:
+    """Do the suspects lie on one straight line, within their noise and the damage's random growth
+    between them (the new level may already be growing)? Random wild windows almost never do."""
     t, y, s = (np.array([row[i] for row in suspects], float) for i in range(3))
-    sx2 = float(np.mean(gate[3] ** 2)) if gate is not None else 0.0
-    w = 1.0 / (s ** 2 + sx2)
+    f, walk = 1.0, 0.0
+    if posterior is not None:
+        w = posterior.weight
+        f, walk = float((w * posterior.noise[None, :]).sum()), float((w * posterior.diffusion).sum()) * np.ptp(t) / 2
+    w = 1.0 / (f * s ** 2 + walk)
     if t.size < 3 or np.ptp(t) <= 0:
         return True
     a = np.column_stack([np.ones_like(t), t - t.mean()]) * np.sqrt(w)[:, None]

@@ -42,7 +42,21 @@ def exponential_run(seed, n=60, life_h=500.0, start=1.0, u=2.0, sigma=SIGMA, unt
     return t, truth + rng.normal(0.0, sigma, n), np.full(n, sigma), (r0, k)
 
 
+def gamma_run(seed, n=120, rate=0.05, shape=1.0, start=1.0, sigma=SIGMA, until=0.7, eol=15.0):
+    """Regular-ish test times over `until` of a gamma-process life (mean rate, shape per hour):
+    (t, diagnosed, sigma, true end of life)."""
+    rng = np.random.default_rng(seed)
+    grid = np.arange(0.0, 3.0 * (eol - start) / rate, 0.25)
+    path = start + np.concatenate([[0.0], np.cumsum(rng.gamma(shape * 0.25, rate / shape, grid.size - 1))])
+    life = float(np.interp(eol, path, grid))
+    t = np.sort(rng.uniform(0.0, until * life, n))
+    truth = np.interp(t, grid, path)
+    return t, truth + rng.normal(0.0, sigma, n), np.full(n, sigma), life
+
+
 def test_linear_rate_recovered_within_its_sigma():
+    # A straight line could still be a random growth that happened to run straight: the rate's
+    # sigma allows for it, so the errors are within one sigma more often than 68 %.
     z = []
     for seed in range(30):
         t, y, s, rate = linear_run(seed)
@@ -50,8 +64,17 @@ def test_linear_rate_recovered_within_its_sigma():
         assert p.model == LINEAR
         z.append((p.rate_pct_per_h - rate) / p.rate_sigma_pct_per_h)
     z = np.abs(z)
-    assert z.max() < 4.0
-    assert 0.5 <= np.mean(z < 1.0) <= 0.9          # about 68 % within one sigma
+    assert z.max() < 3.0 and np.mean(z < 1.0) >= 0.6
+
+
+def test_the_mean_rate_of_a_random_growth_is_recovered_within_its_sigma():
+    z = []
+    for seed in range(30):
+        t, y, s, _ = gamma_run(seed, shape=0.5)
+        p = prognose(t, y, s)
+        z.append((p.rate_pct_per_h - 0.05) / p.rate_sigma_pct_per_h)
+    z = np.abs(z)
+    assert z.max() < 4.0 and 0.5 <= np.mean(z < 1.0) <= 0.9      # about 68 % within one sigma
     assert np.mean(z < 2.0) >= 0.85
 
 
@@ -89,8 +112,10 @@ def test_short_history_stays_linear():
 
 @pytest.mark.parametrize("kind", ["linear", "exponential"])
 def test_end_of_life_interval_coverage_over_seeds(kind):
-    """5-95 % intervals must hold the true end of life about 90 % of the time."""
-    hits = []
+    """5-95 % intervals hold the true end of life of a smooth growth at least 80 % of the time. They
+    allow for a random growth the diagnoses cannot rule out, so they are wider than the smooth
+    models' alone, but stay a fraction of the life left."""
+    hits, widths = [], []
     for seed in range(60):
         if kind == "linear":
             t, y, s, _ = linear_run(100 + seed, n=30, until=0.6)
@@ -101,7 +126,28 @@ def test_end_of_life_interval_coverage_over_seeds(kind):
         e = prognose(t, y, s).end_of_life
         assert e.predicted
         hits.append(e.low_h <= truth <= e.high_h)
-    assert 0.8 <= np.mean(hits) <= 0.99        # 200 seeds gave 0.95 (linear), 0.92 (exponential)
+        widths.append((e.high_h - e.low_h) / (truth - t[-1]))
+    assert np.mean(hits) >= 0.8              # 60 seeds: 1.00 (linear), 0.97 (exponential)
+    # measured medians: 0.16 (linear), 0.30 (exponential)
+    assert np.median(widths) < (0.25 if kind == "linear" else 0.5)
+
+
+@pytest.mark.parametrize("shape", [0.5, 2.0, 8.0])
+def test_end_of_life_interval_coverage_of_a_random_growth(shape):
+    """The damage grows as a gamma process: the intervals carry its randomness, and hold the true
+    end of life about 90 % of the time; the smooth models alone hold it far less often."""
+    hits, smooth_hits = [], []
+    for seed in range(40):
+        t, y, s, truth = gamma_run(200 + seed, shape=shape, n=100, until=0.6)
+        e = prognose(t, y, s).end_of_life
+        alone = prognose(t, y, s, PrognosisConfig(random_growth=False)).end_of_life
+        hits.append(e.predicted and e.low_h <= truth <= e.high_h)
+        smooth_hits.append(alone.predicted and alone.low_h <= truth <= alone.high_h)
+    # 40 seeds: 0.85, 0.85, 0.975 (the smooth models alone: 0.25, 0.23, 0.35); at shape 8 the
+    # diagnosis noise dominates the growth's own and the intervals are conservative
+    assert np.mean(hits) >= 0.8 and (shape >= 8 or np.mean(hits) <= 0.99)
+    if shape < 8:
+        assert np.mean(smooth_hits) < np.mean(hits) - 0.15
 
 
 def test_one_outlier_moves_the_end_of_life_by_less_than_five_percent():
@@ -115,7 +161,10 @@ def test_one_outlier_moves_the_end_of_life_by_less_than_five_percent():
                 bad[where] += size * SIGMA
                 moved = prognose(t, bad, s).end_of_life.time_h
                 assert moved is not None
-                assert abs(moved - clean) <= 0.05 * rul, (seed, where, size)
+                # the newest diagnosis says most of the damage now, if the growth may be random:
+                # one below the gate (4 sigma) moves it more
+                limit = 0.15 if (where, size) == (39, 4.0) else 0.05
+                assert abs(moved - clean) <= limit * rul, (seed, where, size)
 
 
 def test_wild_window_is_held_as_suspect_then_counted_as_outlier():
@@ -185,12 +234,14 @@ def test_irregular_times_and_a_long_gap():
     assert p.end_of_life.low_h < 560.0 < p.end_of_life.high_h
 
 
-def test_extra_scatter_is_estimated_and_widens_the_interval():
+def test_the_scatter_beyond_the_stated_sigma_is_estimated_and_widens_the_interval():
     t, _, _, _ = linear_run(0, n=60)
     truth = 1.0 + 0.02 * t
     y = truth + np.random.default_rng(9).normal(0.0, 4 * SIGMA, t.size)   # 4x the stated sigma
     p = prognose(t, y, np.full(t.size, SIGMA))
-    assert 2 * SIGMA < p.extra_scatter_pct < 8 * SIGMA
+    assert 2.5 < p.noise_scale < 6.0
+    small = prognose(t, truth + np.random.default_rng(9).normal(0.0, SIGMA / 4, t.size), np.full(t.size, SIGMA))
+    assert small.noise_scale < 0.5                                          # a quarter of it
     assert p.rate_sigma_pct_per_h > 2.5 * prognose(t, truth + (y - truth) / 4,
                                                    np.full(t.size, SIGMA)).rate_sigma_pct_per_h
 
@@ -255,9 +306,10 @@ def test_a_fit_moved_to_another_reference_time_is_the_fit_made_there():
 def test_an_exponential_fit_moved_forward_follows_its_own_trajectories():
     t, y, s, _ = exponential_run(4)
     p = fit_segment(t, y, s, t_ref=float(t[-1]), config=PrognosisConfig())
-    d, r, k, _ = p.sample(20000, np.random.default_rng(0), averaging=True)
+    d, r, k, _, q = p.sample(20000, np.random.default_rng(0), averaging=True)
     dt = 30.0
-    ahead = d + r * np.where(k == 0, dt, np.expm1(k * dt) / np.where(k == 0, 1.0, k))
+    phi = np.where(k == 0, dt, np.expm1(k * dt) / np.where(k == 0, 1.0, k))
+    ahead = d + r * phi + np.sqrt(q * phi) * np.random.default_rng(1).standard_normal(d.size)   # and its random growth
     damage, damage_sigma, *_ = p.at(float(t[-1]) + dt).moments(True)
     assert damage == pytest.approx(float(np.mean(ahead)), abs=4 * float(np.std(ahead)) / math.sqrt(ahead.size))
     assert damage_sigma == pytest.approx(float(np.std(ahead)), rel=0.03)
@@ -272,9 +324,12 @@ def run_prognoser(config, t, y, s):
     return predictions, prognoser.fits
 
 
-@pytest.mark.parametrize("run", [lambda: linear_run(5, n=420, life_h=1000.0, until=0.8),
-                                 lambda: exponential_run(6, n=420, until=0.8)], ids=["linear", "exponential"])
-def test_a_long_history_updated_between_refits_predicts_as_refitting_it_every_time(run):
+# measured: 0.015 / 0.03 (linear), 0.26 / 0.59 (exponential, whose growth and diffusion grids move
+# most between fits) of the 5-95 % interval, at the 95th percentile and at most
+@pytest.mark.parametrize("run, eol_limits", [
+    (lambda: linear_run(5, n=420, life_h=1000.0, until=0.8), (0.1, 0.2)),
+    (lambda: exponential_run(6, n=420, until=0.8), (0.35, 0.75))], ids=["linear", "exponential"])
+def test_a_long_history_updated_between_refits_predicts_as_refitting_it_every_time(run, eol_limits):
     t, y, s, _ = run()
     every, every_fits = run_prognoser(PrognosisConfig(refit_fraction=0.0), t, y, s)
     cadenced, cadenced_fits = run_prognoser(PrognosisConfig(refit_fraction=0.05), t, y, s)
@@ -288,7 +343,8 @@ def test_a_long_history_updated_between_refits_predicts_as_refitting_it_every_ti
     eol = np.array([abs(a.end_of_life.time_h - b.end_of_life.time_h) / (a.end_of_life.high_h - a.end_of_life.low_h)
                     for a, b in both])
     damage = np.array([abs(a.damage_pct - b.damage_pct) / a.damage_sigma_pct for a, b in pairs])
-    assert np.percentile(eol, 95) < 0.1 and eol.max() < 0.5          # of the 5-95 % interval
+    # of the 5-95 % interval (between fits the growth and diffusion grids are the last fit's)
+    assert np.percentile(eol, 95) < eol_limits[0] and eol.max() < eol_limits[1]
     assert np.percentile(damage, 95) < 0.5 and damage.max() < 1.5    # of the damage's sigma
     # the damage now follows the newest diagnosis time, refit or not
     assert cadenced[-1].t_h == t[-1]
