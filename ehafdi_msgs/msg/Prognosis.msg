@@ -4,7 +4,8 @@
 # Every diagnosis goes into the trend and the history behind it, which survives restarts.
 
 std_msgs/Header header            # header.stamp: time of the prognosis (ROS clock)
-float64 t_h                       # the same time, in hours of that clock
+float64 operating_h               # operating hours of the unit this monitor has counted (the trends' clock)
+float64 utilisation               # operating hours per clock hour over the last week: the dates' basis
 float64 end_of_life_pct           # the threshold that ends a fault's useful life
 FaultPrognosis clogging
 FaultPrognosis gain_loss

@@ -278,13 +278,21 @@ def test_prognosis_is_latched_and_resumes_after_a_restart(ros_context, model_pat
         assert spin_until(h.executor, lambda: h.monitor.prognosis_publisher.get_subscription_count() > 0)
         feed(h, windows[:6], 0)
         # a state topic of depth 1: the latest prognosis is what counts
-        assert spin_until(h.executor, lambda: prognoses and prognoses[-1].t_h == pytest.approx(5.0, abs=1e-3))
+        # operating hours counted from the first window, an hour apart
+        assert spin_until(h.executor, lambda: prognoses and prognoses[-1].operating_h == pytest.approx(5.0, abs=1e-3))
         last = prognoses[-1]
-        assert last.t_h == pytest.approx(5.0, abs=1e-3) and last.clogging.diagnoses_used == 6
+        assert last.clogging.diagnoses_used == 6 and last.utilisation == pytest.approx(1.0)
         assert last.clogging.rate_pct_per_h == pytest.approx(0.5, abs=0.05)
         eol = last.clogging.end_of_life
-        assert eol.predicted and eol.time_h == pytest.approx(26.0, abs=1.5)   # 2 % + 0.5 %/h hits 15 %
-        assert eol.low_h < eol.time_h < eol.high_h and eol.remaining_h == pytest.approx(eol.time_h - last.t_h)
+        assert eol.predicted and eol.remaining_h == pytest.approx(21.0, abs=1.5)   # 2 % + 0.5 %/h hits 15 % at 26 h
+        assert eol.remaining_low_h < eol.remaining_h < eol.remaining_high_h
+        # in use all the time: the date is the clock's, 26 h after the epoch the windows started at
+        assert eol.date_utc.startswith("1970-01-02T0") and eol.low_date_utc <= eol.date_utc
+        assert last.clogging.segment_age_h == pytest.approx(5.0, abs=1e-3)
+        # the advice: replace the filter by the 5 % bound of the end of life, in operating hours and as a date
+        assert last.clogging.advice.startswith("replace the first-stage filter within ")
+        assert eol.low_date_utc in last.clogging.advice
+        assert last.clogging.advice_within_h == pytest.approx(eol.remaining_low_h)
         assert not last.gain_loss.end_of_life.predicted and last.gain_loss.end_of_life.reason
         assert last.diagnoses_stored == 6 and last.history.endswith("eha.sqlite")
         assert h.monitor.prognosis_status().level == DiagnosticStatus.OK     # 21 h away, horizon 1 h
@@ -300,7 +308,7 @@ def test_prognosis_is_latched_and_resumes_after_a_restart(ros_context, model_pat
         # the end of life in hours from now and as a UTC date (window time 0 is 1970-01-01T00:00Z)
         values = {kv.key: kv.value for kv in status.values}
         assert re.fullmatch(r"1970-01-02T0\d:\d\dZ \(earliest 1970-01-0\dT\d\d:\d\dZ\)", values["clogging_eol_utc"]), values
-        assert re.search(r"clogging may reach 15 % within [\d.]+ h, by 1970-01-0\dT", status.message), status.message
+        assert re.search(r"clogging may reach 15 % within [\d.]+ operating hours, by 1970-01-0\dT", status.message), status.message
     finally:
         restarted.close()
 
@@ -340,7 +348,7 @@ def test_the_prognosis_comes_once_a_period_and_every_diagnosis_with_period_zero(
             spin_until(h.executor, lambda: False, timeout_s=0.5)
 
         feed(0, 24)                                  # window times 1000.0 ... 1011.5 s
-        assert [round(p.t_h * 3600.0, 3) for p in prognoses] == [1000.0, 1005.0, 1010.0]
+        assert [round(p.operating_h * 3600.0, 3) for p in prognoses] == [0.0, 5.0, 10.0]   # of the windows
         assert h.monitor.tracker.prognoser["clogging"].diagnoses_used == 24      # all in the trend
         assert h.monitor.monitor.last.prognosis["clogging"].diagnoses_used == 21  # the forecast at 1010 s
         assert h.monitor.set_parameters([Parameter("prognosis_period_s", value=0.0)])[0].successful

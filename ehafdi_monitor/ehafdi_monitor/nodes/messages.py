@@ -10,6 +10,7 @@ from builtin_interfaces.msg import Time
 from ehafdi_monitor.core.cascade.cascade import TOPOLOGIES
 from ehafdi_monitor.core.diagnosis.diagnoser import VERDICTS, WindowTraces
 from ehafdi_monitor.core.health.monitoring import Assessment, WindowInput
+from ehafdi_monitor.core.health.status import utc_text
 from ehafdi_monitor.core.windows.features import FEATURE_NAMES
 from ehafdi_msgs.msg import FaultHealth, FaultPrognosis, Health, Prognosis, StepFeatures, ThresholdTime
 
@@ -73,15 +74,18 @@ def health_message(a: Assessment, model_id: str, msg: StepFeatures) -> Health:
                   window_index=msg.window_index, window_start=msg.window_start, window_end=msg.window_end)
 
 
-def _nan(value) -> float:
-    return math.nan if value is None else float(value)
+def _threshold(prediction, now_h: float, clock) -> ThresholdTime:
+    """now_h and the prediction in operating hours; clock: the unit's OperatingClock for the dates."""
+    def ahead(t_h):
+        return math.nan if t_h is None else float(t_h) - now_h
 
+    def date(t_h):
+        return "" if t_h is None else utc_text(clock.clock_at(t_h))
 
-def _threshold(prediction, now_h: float) -> ThresholdTime:
     return ThresholdTime(threshold_pct=prediction.threshold_pct, predicted=prediction.predicted,
-                         reached=prediction.reached, time_h=_nan(prediction.time_h), low_h=_nan(prediction.low_h),
-                         high_h=_nan(prediction.high_h), remaining_h=_nan(prediction.remaining_h(now_h)),
-                         remaining_low_h=_nan(None if prediction.low_h is None else prediction.low_h - now_h),
+                         reached=prediction.reached, remaining_h=ahead(prediction.time_h),
+                         remaining_low_h=ahead(prediction.low_h), remaining_high_h=ahead(prediction.high_h),
+                         date_utc=date(prediction.time_h), low_date_utc=date(prediction.low_h),
                          reason=prediction.reason)
 
 
@@ -89,6 +93,7 @@ def prognosis_message(prognosis, tracker, model_id: str, advice: dict | None = N
     """The Prognosis message of one actuator's prognosis (core.prognosis.Prognosis), with the
     advice of core.health.advice per fault."""
     faults = {}
+    clock = tracker.clock
     for name, f in prognosis.faults.items():
         a = (advice or {}).get(name)
         faults[name] = FaultPrognosis(
@@ -96,8 +101,9 @@ def prognosis_message(prognosis, tracker, model_id: str, advice: dict | None = N
             damage_pct=f.damage_pct, damage_sigma_pct=f.damage_sigma_pct, rate_pct_per_h=f.rate_pct_per_h,
             rate_sigma_pct_per_h=f.rate_sigma_pct_per_h, model=f.model, model_probability=f.model_probability,
             diagnoses_used=f.diagnoses_used, outliers=f.outliers, segment=f.segment,
-            segment_start_h=f.segment_start_h, thresholds=[_threshold(p, prognosis.t_h) for p in f.thresholds],
-            end_of_life=_threshold(f.end_of_life, prognosis.t_h))
-    return Prognosis(t_h=prognosis.t_h, end_of_life_pct=tracker.config.end_of_life_pct, clogging=faults["clogging"],
+            segment_age_h=prognosis.t_h - f.segment_start_h,
+            thresholds=[_threshold(p, prognosis.t_h, clock) for p in f.thresholds],
+            end_of_life=_threshold(f.end_of_life, prognosis.t_h, clock))
+    return Prognosis(operating_h=clock.total_h, utilisation=clock.utilisation(), end_of_life_pct=tracker.config.end_of_life_pct, clogging=faults["clogging"],
                      gain_loss=faults["gain_loss"], diagnoses_stored=tracker.stored(),
                      history=tracker.history_text(), model_id=model_id)

@@ -68,6 +68,7 @@ from ehafdi_monitor.core.health.evidence import (
 )
 from ehafdi_monitor.core.health.monitoring import ActuatorMonitor
 from ehafdi_monitor.core.prognosis.history import Retention, default_history_dir, store_name
+from ehafdi_monitor.core.prognosis.operating import DEFAULT_MAX_GAP_S
 from ehafdi_monitor.core.prognosis.tracker import HealthTracker
 from ehafdi_monitor.core.prognosis.trend import PrognosisConfig
 from ehafdi_monitor.nodes.messages import health_message, prognosis_message, window_input
@@ -93,12 +94,15 @@ PARAMETERS = {  # the node's one table: name -> ParameterSpec (ehafdi_common.par
                                       read_only=True),
     "end_of_life_pct": ParameterSpec(15.0, 1.0, 50.0, "%", "damage that ends a fault's useful life", read_only=True),
     "eol_warn_horizon_h": ParameterSpec(24.0, 0.0, 1e6, "h", "WARN when the 5 % bound of the time to the end of "
-                                        "life is within this and the trend shows growth (damage's lower 95 % bound "
+                                        "life is within this many operating hours and the trend shows growth (damage's lower 95 % bound "
                                         "above 1 %, rate's above 0)"),
     "prognosis_period_s": ParameterSpec(PROGNOSIS_PERIOD_S, 0.0, 86400.0, "s", "forecast and publish the prognosis "
                                         "again after this much window time, and at once when a trend begins a new "
                                         "segment; every diagnosis still goes into the history and the trend; 0: "
                                         "after every diagnosis"),
+    "operating_gap_s": ParameterSpec(DEFAULT_MAX_GAP_S, 1.0, 86400.0, "s", "the trends run on operating time: "
+                                     "each window adds the time since the one before, up to this; a longer gap is "
+                                     "the unit parked, and ages it only this much"),
     "supply_pressure_timeout_s": ParameterSpec(1.0, 0.01, 3600.0, "s", "a supply_pressure reading older than this is "
                                                "not used: the nominal pressure is assumed"),
     "unit_serial": ParameterSpec("", description="serial of the unit on this actuator; its baseline and history are "
@@ -159,7 +163,8 @@ class MonitorNode(Node):
         tracker = HealthTracker.for_actuator(self.actuator, values["history_dir"] or None,
                                              Retention(max_rows=values["history_max_rows"]),
                                              PrognosisConfig(end_of_life_pct=values["end_of_life_pct"]),
-                                             forecast_period_s=values["prognosis_period_s"], unit_serial=serial)
+                                             forecast_period_s=values["prognosis_period_s"], unit_serial=serial,
+                                             operating_gap_s=values["operating_gap_s"])
         if tracker.store_error is not None:
             self.get_logger().error(f"diagnosis history unavailable, the prognosis runs from memory: "
                                     f"{tracker.store_error}")
@@ -214,6 +219,8 @@ class MonitorNode(Node):
                 self.monitor.diagnoser.step_tolerance = p.value
             elif p.name == "prognosis_period_s":
                 self.monitor.tracker.forecast_period_s = p.value
+            elif p.name == "operating_gap_s":
+                self.monitor.tracker.clock.max_gap_s = float(p.value)
             elif p.name == "auto_commission":
                 self.monitor.auto_commission = p.value
             elif p.name == "commission_windows":

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ehafdi_monitor.core.health.status import duration_text, shows_growth, utc_text
+from ehafdi_monitor.core.health.status import operating_text, shows_growth, utc_text
 
 REPLACE = {"clogging": "replace the first-stage filter", "gain_loss": "replace the torque motor or the servovalve"}
 INSPECT, REPLACE_NOW, REPLACE_BY, NONE = "inspect", "replace_now", "replace_by", "none"
@@ -25,13 +25,16 @@ INSPECT, REPLACE_NOW, REPLACE_BY, NONE = "inspect", "replace_now", "replace_by",
 @dataclass(frozen=True)
 class Advice:
     action: str                  # INSPECT, REPLACE_NOW, REPLACE_BY or NONE
-    within_h: float              # the latest time to act, hours from now (0: now; NaN: no deadline)
+    within_h: float              # the latest time to act, operating hours from now (0: now; NaN: no deadline)
     text: str                    # in a maintainer's words
 
 
-def advise(prognosis, now_h: float, confirmed: dict, verdict: str = "diagnosed", reason: str = "") -> dict:
+def advise(prognosis, now_h: float, confirmed: dict, verdict: str = "diagnosed", reason: str = "",
+           calendar=None) -> dict:
     """{fault: Advice} from a core.prognosis.Prognosis (None before any), the faults' confirmed
-    levels (core.health.confirmation) and the last window's verdict and reason."""
+    levels (core.health.confirmation) and the last window's verdict and reason. Times in
+    operating hours; calendar maps them to hours of the clock (None: the same)."""
+    calendar = calendar or float
     out = {}
     for name, replace in REPLACE.items():
         label = name.replace("_", " ")
@@ -45,8 +48,8 @@ def advise(prognosis, now_h: float, confirmed: dict, verdict: str = "diagnosed",
             out[name] = Advice(REPLACE_NOW, 0.0, f"{replace} now: {label} is at its last level{at}")
         elif eol is not None and eol.predicted and shows_growth(fault):
             within = max(eol.low_h - now_h, 0.0)
-            out[name] = Advice(REPLACE_BY, within, f"{replace} within {duration_text(within)}, by "
-                                                   f"{utc_text(eol.low_h)} (5 % risk of {label} reaching "
+            out[name] = Advice(REPLACE_BY, within, f"{replace} within {operating_text(within)}, by "
+                                                   f"{utc_text(calendar(eol.low_h))} (5 % risk of {label} reaching "
                                                    f"{eol.threshold_pct:g} % before)")
         else:
             out[name] = Advice(NONE, math.nan, f"no action for {label}")

@@ -19,7 +19,7 @@ import numpy as np
 from ehafdi_monitor.core.diagnosis.commissioning import COMMISSION_WINDOWS
 from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser, Diagnosis, WindowTraces
 from ehafdi_monitor.core.diagnosis.unit import UnitModel
-from ehafdi_monitor.core.health.advice import advise
+from ehafdi_monitor.core.health.advice import INSPECT, NONE, advise
 from ehafdi_monitor.core.health.confirmation import LevelConfirmation
 from ehafdi_monitor.core.health.status import (
     OK,
@@ -137,6 +137,7 @@ class ActuatorMonitor:
     unit_line: str = ""                          # what open_unit said at start
     refusal: tuple = ("", "")                    # (verdict, reason) of the last window refused by receive
     confirmation: LevelConfirmation = field(default_factory=LevelConfirmation)   # the levels alarmed on
+    advised: dict = field(default_factory=dict)  # {fault: advice action} last stored as an event
     _errors: RecentCounts | None = None
 
     def __post_init__(self):
@@ -156,6 +157,7 @@ class ActuatorMonitor:
         self.tracker.set_unit(serial)
         self.unit_serial = serial
         self.confirmation.reset()
+        self.advised = {}
         record = self.tracker.baseline()
         baseline, problem = None, ""
         if record is not None:
@@ -289,7 +291,19 @@ class ActuatorMonitor:
         tracked = replace(assessment, prognosis=self.tracker.last_prognosis, forecast=prognosis is not None)
         if self.last is assessment:
             self.last = tracked
+            if tracked.forecast:
+                self._store_advice(window.window_start_s)
         return tracked
+
+    def _store_advice(self, window_time_s: float) -> None:
+        """An "advice" event in the history whenever a fault's advised action changes (to replace
+        within a time, replace now, or no action), so the export shows what was advised and when.
+        An inspection is advised per window, on /diagnostics, and not stored."""
+        for fault, advice in self.advice().items():
+            if advice.action == INSPECT or self.advised.get(fault, NONE) == advice.action:
+                continue
+            self.advised[fault] = advice.action
+            self.tracker.event("advice", f"{fault}: {advice.text}", window_time_s)
 
     def pressure_reading(self, pressure_pa: float, now_steady_s: float) -> str:
         """One reading of the supply-pressure transducer [Pa]; '' when taken, else why not."""
@@ -422,12 +436,14 @@ class ActuatorMonitor:
             return {}
         p = last.prognosis
         return advise(p, p.t_h if p is not None else math.nan, last.confirmed, last.diagnosis.verdict,
-                      _cut(last.diagnosis.reason))
+                      _cut(last.diagnosis.reason), calendar=self.tracker.clock.clock_at)
 
     def prognosis_report(self) -> StatusReport:
         tracker = self.tracker
+        clock = tracker.clock
         values = {"history": tracker.history_text(), "diagnoses_resumed": tracker.resumed,
-                  "eol_warn_horizon_h": self.eol_warn_horizon_h}
+                  "eol_warn_horizon_h": self.eol_warn_horizon_h,
+                  "operating_h": f"{clock.total_h:.4g}", "utilisation": f"{clock.utilisation():.3g}"}
         p = self.last.prognosis if self.last is not None else None
         values.update({f"{name}_advice": a.text for name, a in self.advice().items()})
         if p is not None:
@@ -439,8 +455,8 @@ class ActuatorMonitor:
                                f"{name}_eol_h": "not predicted" if not eol.predicted else
                                f"{eol.time_h - p.t_h:.4g} ({eol.low_h - p.t_h:.4g}..{eol.high_h - p.t_h:.4g})",
                                f"{name}_eol_utc": "not predicted" if not eol.predicted else
-                               f"{utc_text(eol.time_h)} (earliest {utc_text(eol.low_h)})"})
-        return prognosis_status(prognosis=p, now_h=p.t_h if p is not None else math.nan,
+                               f"{utc_text(clock.clock_at(eol.time_h))} (earliest {utc_text(clock.clock_at(eol.low_h))})"})
+        return prognosis_status(prognosis=p, now_h=p.t_h if p is not None else math.nan, calendar=clock.clock_at,
                                 warn_horizon_h=self.eol_warn_horizon_h, history=tracker.history_text(),
                                 store_error="" if tracker.store_error is None else str(tracker.store_error),
                                 values=values)

@@ -123,6 +123,16 @@ def duration_text(hours: float) -> str:
     return f"{seconds:.3g} s"
 
 
+def operating_text(hours: float) -> str:
+    """A span of operating time as a maintainer reads it: '112 operating hours', '12 operating minutes'."""
+    hours = max(float(hours), 0.0)
+    if hours >= 2:
+        return f"{hours:.3g} operating hours"
+    if hours * 60.0 >= 2:
+        return f"{hours * 60.0:.3g} operating minutes"
+    return f"{hours * 3600.0:.3g} operating seconds"
+
+
 def utc_text(t_h: float) -> str:
     """A time given in hours of the ROS clock (since the Unix epoch) as ISO 8601 UTC, to the minute."""
     try:
@@ -140,13 +150,16 @@ def shows_growth(fault) -> bool:
 
 
 def prognosis_status(*, prognosis, now_h: float, warn_horizon_h: float, history: str, store_error: str,
-                     values: Mapping) -> StatusReport:
-    """WARN when some fault may reach its end of life within warn_horizon_h (the 5 % bound of the
-    predicted time) and its trend shows growth (shows_growth), ERROR when the history store fails
-    (the prognosis then runs from memory).
+                     values: Mapping, calendar=None) -> StatusReport:
+    """WARN when some fault may reach its end of life within warn_horizon_h operating hours (the
+    5 % bound of the predicted time) and its trend shows growth (shows_growth), ERROR when the
+    history store fails (the prognosis then runs from memory).
 
-    prognosis: a core.prognosis.Prognosis, or None before the first diagnosis.
+    prognosis: a core.prognosis.Prognosis, or None before the first diagnosis; its times and now_h
+    are operating hours. calendar: operating hours to hours of the clock (a core.prognosis
+    OperatingClock's clock_at); None: the same.
     """
+    calendar = calendar or float
     if store_error:
         return StatusReport(ERROR, f"history store unusable, prognosis from memory: {store_error}", dict(values))
     if prognosis is None:
@@ -158,8 +171,8 @@ def prognosis_status(*, prognosis, now_h: float, warn_horizon_h: float, history:
         if eol.reached:
             soon.append(f"{label} has reached its end of life ({eol.threshold_pct:g} %)")
         elif eol.predicted and eol.low_h - now_h <= warn_horizon_h and shows_growth(fault):
-            soon.append(f"{label} may reach {eol.threshold_pct:g} % within {duration_text(eol.low_h - now_h)}, "
-                        f"by {utc_text(eol.low_h)} (median {duration_text(eol.time_h - now_h)})")
+            soon.append(f"{label} may reach {eol.threshold_pct:g} % within {operating_text(eol.low_h - now_h)}, "
+                        f"by {utc_text(calendar(eol.low_h))} (median {operating_text(eol.time_h - now_h)})")
     if soon:
         return StatusReport(WARN, "; ".join(soon), dict(values))
     return StatusReport(OK, f"no end of life within {warn_horizon_h:g} h", dict(values))

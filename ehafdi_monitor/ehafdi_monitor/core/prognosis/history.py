@@ -43,19 +43,20 @@ from pathlib import Path
 
 from ehafdi_monitor.core.prognosis.trend import DIAGNOSED, FAULTS
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 REASONS = ("corrupt", "locked", "unwritable", "schema", "closed")
 _FAULT_FIELDS = (("pct", "REAL"), ("sigma_pct", "REAL"), ("level", "INTEGER"), ("verdict", "TEXT"),
                  ("outcome", "TEXT"), ("segment_start_h", "REAL"))
 _ROW_FIELDS = (("wall_time_s", "REAL NOT NULL"), ("sim_time_s", "REAL NOT NULL"), ("window_index", "INTEGER"),
-               ("model_id", "TEXT"), ("verdict", "TEXT"), ("unit_serial", "TEXT NOT NULL DEFAULT ''"))
+               ("model_id", "TEXT"), ("verdict", "TEXT"), ("unit_serial", "TEXT NOT NULL DEFAULT ''"),
+               ("operating_h", "REAL"))
 COLUMNS = ("id",) + tuple(n for n, _ in _ROW_FIELDS) + tuple(
     f"{fault}_{n}" for fault in FAULTS for n, _ in _FAULT_FIELDS)
 BASELINE_COLUMNS = ("id", "unit_serial", "wall_time_s", "sim_time_s", "windows", "model_id", "after_row_id",
                     "document", "superseded_wall_time_s")
 EVENT_COLUMNS = ("id", "unit_serial", "wall_time_s", "sim_time_s", "kind", "detail")
 EVENT_KINDS = ("unit_seen", "commissioning_started", "commissioned", "commissioning_refused",
-               "commissioning_cancelled", "maintenance", "model_changed")
+               "commissioning_cancelled", "maintenance", "model_changed", "advice")
 # the tables schema version 2 adds to version 1 (ids never reused: after_row_id stays meaningful)
 _V2_TABLES = (
     ("CREATE TABLE IF NOT EXISTS baseline (id INTEGER PRIMARY KEY AUTOINCREMENT, unit_serial TEXT NOT NULL, "
@@ -102,10 +103,17 @@ class HistoryRow:
     faults: Mapping[str, FaultRecord] = field(default_factory=dict)
     id: int | None = None                      # given by the store
     unit_serial: str = ""                      # the unit diagnosed, "" when not known
+    operating_h: float = math.nan              # the unit's operating time (core.prognosis.operating)
 
     @property
     def t_h(self) -> float:
         return self.sim_time_s / 3600.0
+
+    @property
+    def trend_h(self) -> float:
+        """The time the trend ran on: the operating time, or the clock's in rows from before it
+        was stored."""
+        return self.operating_h if math.isfinite(self.operating_h) else self.t_h
 
 
 @dataclass(frozen=True)
@@ -235,7 +243,7 @@ class HistoryStore:
             raise HistoryError("corrupt", self.path, f"integrity check: {check}")
         version = self._check_version()
         if self.readonly:
-            if version not in (1, SCHEMA_VERSION):
+            if version not in (1, 2, SCHEMA_VERSION):
                 raise HistoryError("schema", self.path, f"schema version {version}, expected {SCHEMA_VERSION}")
             self.version = version
             return
@@ -254,7 +262,7 @@ class HistoryStore:
         return version
 
     def _upgrade(self) -> None:
-        """Create the tables of a new file, or upgrade a version-1 file, in one transaction."""
+        """Create the tables of a new file, or upgrade a version-1 or -2 file, in one transaction."""
         db = self._db
         db.execute("BEGIN IMMEDIATE")
         try:
@@ -272,6 +280,8 @@ class HistoryStore:
                 db.execute("ALTER TABLE diagnosis ADD COLUMN unit_serial TEXT NOT NULL DEFAULT ''")
                 db.execute("INSERT OR REPLACE INTO meta VALUES ('upgraded_from_1_wall_time_s', ?)",
                            (str(time.time()),))
+            if version in (1, 2):                    # their rows ran the trend on the clock
+                db.execute("ALTER TABLE diagnosis ADD COLUMN operating_h REAL")
             if version < SCHEMA_VERSION:
                 for statement in _V2_TABLES:
                     db.execute(statement)
@@ -302,7 +312,8 @@ class HistoryStore:
 
     def append(self, row: HistoryRow) -> int:
         """Store one diagnosis (its own transaction, durable on return); returns its id."""
-        values = [row.wall_time_s, row.sim_time_s, row.window_index, row.model_id, row.verdict, str(row.unit_serial)]
+        values = [row.wall_time_s, row.sim_time_s, row.window_index, row.model_id, row.verdict, str(row.unit_serial),
+                  _real(row.operating_h)]
         for fault in FAULTS:
             f = row.faults.get(fault)
             values += ([None] * len(_FAULT_FIELDS) if f is None else
@@ -390,7 +401,8 @@ class HistoryStore:
     def _select(self, unit_serial: str | None, after_id: int | None) -> tuple[str, list]:
         # a version-1 file (read-only) has no unit_serial column: its rows are of unit ""
         serial = "unit_serial" if self.version >= 2 else "''"
-        columns = ", ".join(serial + " AS unit_serial" if c == "unit_serial" else c for c in COLUMNS)
+        stand_in = {"unit_serial": serial, "operating_h": "operating_h" if self.version >= 3 else "NULL"}
+        columns = ", ".join(f"{stand_in[c]} AS {c}" if c in stand_in else c for c in COLUMNS)
         where, params = [], []
         if unit_serial is not None:
             where.append(f"{serial} = ?")
@@ -516,7 +528,7 @@ def _row(values: Sequence) -> HistoryRow:
     return HistoryRow(wall_time_s=base["wall_time_s"], sim_time_s=base["sim_time_s"],
                       window_index=base["window_index"], model_id=base["model_id"] or "",
                       verdict=base["verdict"] or "", faults=faults, id=base["id"],
-                      unit_serial=base["unit_serial"] or "")
+                      unit_serial=base["unit_serial"] or "", operating_h=_nan(base["operating_h"]))
 
 
 def current_segment(rows: Sequence[HistoryRow], fault: str) -> list:
@@ -533,30 +545,30 @@ def current_segment(rows: Sequence[HistoryRow], fault: str) -> list:
             break
     picked, later = [], math.inf
     for row in reversed(rows):
-        if row.t_h > later or (math.isfinite(start) and row.t_h < start - 1e-9):
+        if row.trend_h > later or (math.isfinite(start) and row.trend_h < start - 1e-9):
             break
         picked.append(row)
-        later = row.t_h
+        later = row.trend_h
     return picked[::-1]
 
 
 def resume(prognoser, rows: Sequence[HistoryRow], since_h: dict | None = None) -> dict:
     """Rebuild a core.prognosis.Prognoser from stored rows (for example store.rows(limit=...)):
     replays each fault's current segment in order. since_h: per fault, the time a segment began
-    that the rows may not show yet (a maintenance action): only later rows are replayed. Returns
-    {fault: diagnoses replayed}."""
+    that the rows may not show yet (a maintenance action), in hours of the clock: only later rows
+    are replayed. The trend runs on each row's trend_h. Returns {fault: diagnoses replayed}."""
     replayed = {}
     for fault, fault_prognoser in prognoser.faults.items():
         n = 0
         start_h = (since_h or {}).get(fault)
+        segment = current_segment(rows, fault)
         if start_h is not None:
-            fault_prognoser.reset(start_h, "maintenance")
-        for row in current_segment(rows, fault):
-            if start_h is not None and row.t_h < start_h:
-                continue
+            segment = [row for row in segment if row.t_h >= start_h]
+            fault_prognoser.reset(segment[0].trend_h if segment else math.nan, "maintenance")
+        for row in segment:
             record = row.faults.get(fault)
             if record is not None:
-                fault_prognoser.update(row.t_h, record.magnitude_pct, record.sigma_pct, record.verdict)
+                fault_prognoser.update(row.trend_h, record.magnitude_pct, record.sigma_pct, record.verdict)
                 n += 1
         replayed[fault] = n
     return replayed

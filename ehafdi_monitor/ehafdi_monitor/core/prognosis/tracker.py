@@ -10,6 +10,10 @@ from the unit's rows only, and only from those after the unit's current baseline
 one, since the faults are then counted from that baseline. A new unit (set_unit) or a new
 baseline (save_baseline) restarts the trend. The first time a serial appears in the store,
 a "unit_seen" event records it.
+
+The trend runs on the unit's operating time (core.prognosis.operating), not the clock: a unit
+parked for a week does not age a week. Each row stores the operating time of its window, and a
+resumed tracker goes on from the last row's.
 Pure: no rclpy.
 """
 
@@ -32,6 +36,7 @@ from ehafdi_monitor.core.prognosis.history import (
     resume,
 )
 from ehafdi_monitor.core.prognosis.maintenance import faults_reset_by
+from ehafdi_monitor.core.prognosis.operating import DEFAULT_MAX_GAP_S, OperatingClock
 from ehafdi_monitor.core.prognosis.trend import (
     DIAGNOSED,
     NEW_SEGMENT,
@@ -70,8 +75,9 @@ class HealthTracker:
     repeats the last one; between forecasts record() returns None and last_prognosis holds it."""
 
     def __init__(self, config: PrognosisConfig | None = None, store: HistoryStore | None = None,
-                 forecast_period_s: float = 0.0, unit_serial: str = ""):
+                 forecast_period_s: float = 0.0, unit_serial: str = "", operating_gap_s: float = DEFAULT_MAX_GAP_S):
         self.prognoser = Prognoser(config)
+        self.clock = OperatingClock(operating_gap_s)
         self.store = store
         self.forecast_period_s = forecast_period_s
         self.unit_serial = str(unit_serial)    # the unit diagnosed, "" when not known
@@ -86,12 +92,13 @@ class HealthTracker:
     @classmethod
     def for_actuator(cls, actuator: str, directory: str | None = None, retention: Retention | None = None,
                      config: PrognosisConfig | None = None, forecast_period_s: float = 0.0,
-                     unit_serial: str = "") -> HealthTracker:
+                     unit_serial: str = "", operating_gap_s: float = DEFAULT_MAX_GAP_S) -> HealthTracker:
         """A tracker on the actuator's store, resumed from the unit's rows in it. A store that
         cannot be opened or read leaves the tracker working from memory, with store_error saying
         why; it tries to open it again every REOPEN_EVERY diagnoses."""
         warm_up()
-        tracker = cls(config, forecast_period_s=forecast_period_s, unit_serial=unit_serial)
+        tracker = cls(config, forecast_period_s=forecast_period_s, unit_serial=unit_serial,
+                      operating_gap_s=operating_gap_s)
         tracker._opener = lambda: HistoryStore.for_actuator(actuator or "eha", directory,
                                                             retention=retention or Retention())
         tracker._open(resume_from_store=True)
@@ -130,6 +137,9 @@ class HealthTracker:
                 since_h[fault] = event.sim_time_s / 3600.0
         replayed = resume(self.prognoser, rows, since_h)
         self.resumed = max(replayed.values(), default=0)
+        self.clock.reset()
+        if rows:                     # the operating time goes on from the last row's
+            self.clock.restore(rows[-1].trend_h, rows[-1].sim_time_s)
         self.model_id = rows[-1].model_id if rows else ""
 
     def _note_unit(self) -> None:
@@ -141,10 +151,9 @@ class HealthTracker:
     def new_segments(self, faults, kind: str, detail: str, sim_time_s: float) -> None:
         """Record an event (a maintenance action, a model change) at sim_time_s (ROS clock; NaN:
         the next diagnosis's time) and start these faults' trends anew from then; the next
-        diagnosis is forecast."""
-        t_h = sim_time_s / 3600.0 if math.isfinite(sim_time_s) else math.nan
+        diagnosis is forecast. The segments begin at the next diagnosis's operating time."""
         for fault in faults:
-            self.prognoser[fault].reset(t_h, SEGMENT_MAINTENANCE if kind == "maintenance" else kind)
+            self.prognoser[fault].reset(math.nan, SEGMENT_MAINTENANCE if kind == "maintenance" else kind)
         self._forecast_window_s = math.nan
         self.event(kind, detail, sim_time_s)
 
@@ -229,8 +238,9 @@ class HealthTracker:
     def record(self, diagnosis: Diagnosis, window_time_s: float, window_index: int = 0,
                model_id: str = "", wall_time_s: float | None = None) -> Prognosis | None:
         """Take one diagnosis of a window starting at window_time_s (ROS clock seconds); the new
-        prognosis, or None when none is due (see the class)."""
-        t_h = window_time_s / 3600.0
+        prognosis, or None when none is due (see the class). The trend takes it at the window's
+        operating time."""
+        t_h = self.clock.advance(window_time_s)
         self._records += 1
         if model_id and self.model_id and model_id != self.model_id:   # another model's magnitudes: a new trend
             self.new_segments(tuple(self.prognoser.faults), "model_changed", f"{self.model_id} to {model_id}",
@@ -247,7 +257,7 @@ class HealthTracker:
             row = HistoryRow(wall_time_s=time.time() if wall_time_s is None else wall_time_s,
                              sim_time_s=window_time_s, window_index=int(window_index), model_id=model_id,
                              verdict=diagnosis.verdict, faults=fault_records(diagnosis, outcomes, self.prognoser),
-                             unit_serial=self.unit_serial)
+                             unit_serial=self.unit_serial, operating_h=t_h)
             try:
                 self.store.append(row)
                 self.store_error = None

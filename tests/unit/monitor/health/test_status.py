@@ -62,9 +62,14 @@ def test_prognosis_status_warns_inside_the_horizon_and_errs_without_a_store():
     common = dict(now_h=100.0, history="h.sqlite", store_error="", values={"k": 2})
     assert prognosis_status(prognosis=p, warn_horizon_h=10.0, **common).level == OK
     warn = prognosis_status(prognosis=p, warn_horizon_h=24.0, **common)
-    # hours from now, and the date in UTC (t_h is the ROS clock's hours: 112 h is 1970-01-05 16:00)
-    assert warn.level == WARN and "clogging may reach 15 % within 12 h, by 1970-01-05T16:00Z (median 30 h)" \
-        in warn.message
+    # operating hours from now, and the date in UTC (without a calendar the times are the clock's
+    # hours: 112 h is 1970-01-05 16:00)
+    assert warn.level == WARN and ("clogging may reach 15 % within 12 operating hours, by 1970-01-05T16:00Z "
+                                   "(median 30 operating hours)") in warn.message
+    # a unit in use half the time: 12 operating hours are 24 hours of the calendar
+    half = prognosis_status(prognosis=p, warn_horizon_h=24.0, calendar=lambda t_h: 100.0 + (t_h - 100.0) / 0.5,
+                            **common)
+    assert "within 12 operating hours, by 1970-01-06T04:00Z" in half.message
     reached = SimpleNamespace(faults={"clogging": fault(None, None, reached=True)})
     assert "has reached its end of life" in prognosis_status(prognosis=reached, warn_horizon_h=1.0, **common).message
     assert prognosis_status(prognosis=None, warn_horizon_h=1.0, **common).level == OK
@@ -73,10 +78,12 @@ def test_prognosis_status_warns_inside_the_horizon_and_errs_without_a_store():
 
 
 def test_durations_read_in_the_unit_a_maintainer_uses():
-    from ehafdi_monitor.core.health.status import duration_text, utc_text
+    from ehafdi_monitor.core.health.status import duration_text, operating_text, utc_text
 
     assert [duration_text(h) for h in (0.000554, 0.2, 5.2, 75.0, -1.0)] == ["1.99 s", "12 min", "5.2 h",
                                                                            "3.12 days", "0 s"]
+    assert [operating_text(h) for h in (0.000554, 0.2, 112.0)] == ["1.99 operating seconds", "12 operating minutes",
+                                                                   "112 operating hours"]
     assert utc_text(499453.3) == "2026-12-23T13:18Z" and utc_text(1e300) == "a date out of range"
 
 

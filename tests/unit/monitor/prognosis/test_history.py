@@ -405,7 +405,7 @@ def test_events_round_trip_and_unknown_kinds_are_refused(tmp_path):
                                                                                 ("too few windows", 9.0)]
         assert store.events("SN9") == [] and store.knows_unit("SN2") and not store.knows_unit("SN9")
     assert set(EVENT_KINDS) == {"unit_seen", "commissioning_started", "commissioned", "commissioning_refused",
-                                "commissioning_cancelled", "maintenance", "model_changed"}
+                                "commissioning_cancelled", "maintenance", "model_changed", "advice"}
 
 
 # The schema that schema version 1 created, as it created it (the upgrade must take such files).
@@ -463,19 +463,19 @@ def test_a_version_1_file_is_upgraded_keeping_every_row(tmp_path):
     with HistoryStore(path, readonly=True) as store:
         before = store.rows()
     with HistoryStore(path) as store:
-        assert store.version == SCHEMA_VERSION == 2
+        assert store.version == SCHEMA_VERSION == 3
         assert store.rows() == before and store.count() == 3
         assert store.append(row(3, unit="SN1")) == 4                   # the ids go on
         assert store.save_baseline("SN1", UNIT_DOCUMENT, 1.0, 20, "m1").after_row_id == 4
         store.append_event("SN1", "commissioned")
         assert [r.unit_serial for r in store.rows()] == ["", "", "", "SN1"]
     db = sqlite3.connect(path)
-    assert db.execute("PRAGMA user_version").fetchone()[0] == 2
+    assert db.execute("PRAGMA user_version").fetchone()[0] == 3
     assert set(COLUMNS) == {c[1] for c in db.execute("PRAGMA table_info(diagnosis)")}
     assert db.execute("SELECT value FROM meta WHERE key = 'faults'").fetchone()[0] == "clogging,gain_loss"
     db.close()
-    with HistoryStore(path, readonly=True) as store:                   # and it opens as version 2 again
-        assert store.version == 2 and len(store.rows()) == 4 and store.baseline("SN1").current
+    with HistoryStore(path, readonly=True) as store:                   # and it opens as version 3 again
+        assert store.version == 3 and len(store.rows()) == 4 and store.baseline("SN1").current
         assert [e.kind for e in store.events("SN1")] == ["commissioned"]
 
 
@@ -498,7 +498,7 @@ def test_a_failed_upgrade_leaves_the_version_1_file_as_it_was(tmp_path):
 def test_a_store_of_a_newer_schema_is_refused_read_only_too(tmp_path):
     path = v1_store(tmp_path / "eha.sqlite")
     db = sqlite3.connect(path)
-    db.execute("PRAGMA user_version = 3")
+    db.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
     db.close()
     for readonly in (False, True):
         with pytest.raises(HistoryError) as info:

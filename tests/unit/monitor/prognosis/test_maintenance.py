@@ -64,7 +64,7 @@ def test_a_replaced_filter_restarts_the_clogging_trend_only_and_a_restart_keeps_
                          9.5 * 3600.0)
     after = grown(tracker, [10, 11, 12], start=10)
     assert after["clogging"].diagnoses_used == 3 and after["clogging"].segment == before["clogging"].segment + 1
-    assert after["clogging"].segment_start_h == pytest.approx(9.5)
+    assert after["clogging"].segment_start_h == pytest.approx(10.0)   # the next diagnosis's operating time
     assert after["gain_loss"].diagnoses_used == 13 and after["gain_loss"].segment == before["gain_loss"].segment
     events = [(e.kind, e.detail) for e in tracker.store.events("SN-1")]
     assert ("maintenance", "filter replaced: filter P/N 77") in events
@@ -111,3 +111,25 @@ def test_a_replaced_unit_is_a_new_unit_to_commission_and_a_servovalve_is_commiss
     kinds = [e.kind for e in m.tracker.store.events("SN-9")]
     assert kinds.count("maintenance") == 1          # the refused request recorded nothing
     m.tracker.close()
+
+
+def test_each_change_of_advice_is_an_event_the_export_shows(tmp_path):
+    """A clogging growing 0.5 %/h: the advice turns from no action to a replacement within a time
+    once the trend shows growth, and that change, not every forecast, is stored as an event."""
+    import numpy as np
+
+    from ehafdi_monitor.core.health.monitoring import Assessment, WindowInput
+    from ehafdi_monitor.tools.history import main as history_main
+
+    m = monitor(tmp_path)
+    for k in range(12):
+        window = WindowInput(k, True, "", np.zeros(1), None, k * 3600.0, k * 3600.0 + 1.0)
+        m.last = Assessment(diagnosis(2.0 + 0.5 * k, 0.0), window, 0.0, True, confirmed={"clogging": 1})
+        m.track(m.last)
+    advice = [e.detail for e in m.tracker.store.events("SN-1") if e.kind == "advice"]
+    assert len(advice) == 1 and advice[0].startswith("clogging: replace the first-stage filter within ")
+    assert "operating hours, by 1970-01-0" in advice[0]
+    m.tracker.close()
+    out = tmp_path / "events.csv"
+    assert history_main(["--actuator", "eha", "--dir", str(tmp_path), "--events", "--out", str(out)]) == 0
+    assert "clogging: replace the first-stage filter within" in out.read_text()
