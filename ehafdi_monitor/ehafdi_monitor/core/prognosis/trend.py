@@ -761,19 +761,19 @@ class FaultPrognoser:
 
     def _recheck(self) -> None:
         """Leave-one-out test of the worst fitted point (catches outliers fitted before the
-        gate had enough data); at most two removals per update. The test is made against a
-        smooth trend, the model without random growth, whose scatter takes up the wander of a
-        rough growth: the random growth could explain a lone wild point at either end of the
-        history (the first ones, which the gate never saw, most of all)."""
+        gate had enough data); at most two removals per update. The points are screened against
+        a smooth curve (a weighted quadratic: cheap, and it bends as an accelerating growth does),
+        and the worst is tested against a smooth trend, the model without random growth, whose
+        scatter takes up the wander of a rough growth: the random growth could explain a lone wild
+        point at either end of the history (the first ones, which the gate never saw, most of
+        all)."""
         smooth = replace(self.config, random_growth=False)
         for _ in range(2):
             if self._posterior is None or len(self._t) < 5:
                 return
             t, y, s = (np.fromiter(q, float) for q in (self._t, self._y, self._s))
-            p = fit_segment(t, y, s, t_ref=float(t[-1]), config=smooth)
-            i0 = int(np.unravel_index(np.argmax(p.weight), p.weight.shape)[0])
-            resid = y - (p.d_hat.ravel()[np.argmax(p.weight)]
-                         + p.r_hat.ravel()[np.argmax(p.weight)] * _basis(p.growth[i0:i0 + 1], t - p.t_ref)[0])
+            tc = t - t.mean()
+            resid = y - np.polyval(np.polyfit(tc, y, 2, w=1.0 / s), tc)
             mad = 1.4826 * float(np.median(np.abs(resid - np.median(resid))))
             extra2 = max(mad ** 2 - float(np.median(s)) ** 2, 0.0)
             z = np.abs(resid) / np.sqrt(s ** 2 + extra2)
