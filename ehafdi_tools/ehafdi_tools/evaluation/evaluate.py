@@ -57,10 +57,10 @@ def main(argv=None) -> int:
                              f"without --cases (default {DEFAULT_SEED}; another seed draws other sets)")
     parser.add_argument("--in-model-windows", type=positive_int, default=5000, help="in-model windows of --robustness")
     parser.add_argument("--windows", type=positive_int, default=100, help="windows per case of --robustness")
-    parser.add_argument("--commission", type=non_negative_int, default=0, metavar="N",
-                        help="with --cases or --compare: commission each case's unit on N healthy step tests of its "
-                             "own first, "
-                             "as the monitor node does (0, the default: each case a unit not commissioned)")
+    parser.add_argument("--commission", type=non_negative_int, default=None, metavar="N",
+                        help="commission each case's (with --prognostics: each run's) unit on N healthy step tests "
+                             "of its own first, as the monitor node does; 0: a unit not commissioned (the default "
+                             f"with --cases and --compare; --prognostics: {COMMISSION_WINDOWS})"),
     parser.add_argument("--supply-pressure-unmeasured", action="store_true",
                         help="with --cases: the monitor has no supply-pressure transducer (by default it reads "
                              "supply_pressure_mpa, or the nominal, as the node set does)")
@@ -106,7 +106,8 @@ def main(argv=None) -> int:
     if args.prognostics:
         from ehafdi_tools.prognostics.runs import evaluate_runs, metrics_table
         results = evaluate_runs(args.runs, diagnoser, seed=args.seed, eol_pct=args.eol_pct,
-                                peer=not args.no_peer, progress=True)
+                                peer=not args.no_peer, progress=True,
+                                commission=COMMISSION_WINDOWS if args.commission is None else args.commission)
         print(metrics_table(results))
         if args.out:
             with open(args.out, "w") as f:
@@ -130,7 +131,7 @@ def main(argv=None) -> int:
         return 0
     if args.compare:
         summary = compare(cases if cases is not None else random_cases(args.n, seed=args.seed), diagnoser,
-                          progress=True, commission=args.commission)
+                          progress=True, commission=args.commission or 0)
         print(comparison_table(summary))
         if args.out:
             with open(args.out, "w") as f:
@@ -139,7 +140,7 @@ def main(argv=None) -> int:
         return 0
     if cases is not None:
         results = evaluate(cases, diagnoser, progress=True, pressure_measured=not args.supply_pressure_unmeasured,
-                           commission=args.commission)
+                           commission=args.commission or 0)
         write_results(args.out, results, result_columns(cases))
         print(f"ehafdi-eval: wrote {len(results)} rows to {args.out}", file=sys.stderr)
     if args.paper_tables:

@@ -297,6 +297,9 @@ def case_metrics(case_rows: Sequence[dict], alpha: float = 0.2, ph_alpha: float 
     ok = np.isfinite(low) & np.isfinite(high)
     out["intervals"] = int(ok.sum())
     out["covered"] = int(((low <= true_eol) & (true_eol <= high))[ok].sum())
+    late = ok & (t >= pm.lambda_time(start, true_eol, 0.5))
+    out["intervals_from_0.5"] = int(late.sum())
+    out["covered_from_0.5"] = int(((low <= true_eol) & (true_eol <= high))[late].sum())
     out["predicted_frac"] = float(np.isfinite(eol).mean())
     return out
 
@@ -322,10 +325,16 @@ def summarise(rows: Sequence[dict], method: str, alpha: float = 0.2, ph_alpha: f
             "ph_median_frac_of_life": float(np.median([c["ph_frac"] for c in cs])),
             "ph_sustained_median_frac_of_life": float(np.median([c["ph_sustained_frac"] for c in cs])),
             "coverage_5_95": sum(c["covered"] for c in cs) / intervals if intervals else math.nan,
+            "coverage_5_95_from_0.5": _ratio(sum(c["covered_from_0.5"] for c in cs),
+                                             sum(c["intervals_from_0.5"] for c in cs)),
             "predictions_with_interval": intervals,
             "predicted_frac": float(np.mean([c["predicted_frac"] for c in cs])),
         }
     return summary
+
+
+def _ratio(count: int, of: int) -> float:
+    return count / of if of else math.nan
 
 
 # ---- the effect of one outlier ------------------------------------------------------------------

@@ -32,3 +32,13 @@ def test_the_metrics_of_a_few_runs(diagnoser):
     assert overall["ra_0.5_median"] > 0.8
     text = metrics_table(results)
     assert "alpha-lambda" in text and "prognoser" in text
+
+
+def test_runs_are_diagnosed_against_their_commissioned_unit_as_a_monitor_does(diagnoser):
+    """Commissioned on 20 healthy tests, a unit's gain loss is known to a few thousandths of a per
+    cent; against the tolerance table alone, to tenths (the unit's own gains are not known)."""
+    sigma = {}
+    for commission in (0, 20):
+        (run,) = diagnosed_runs(1, diagnoser, seed=3, commission=commission)
+        sigma[commission] = float(np.nanmedian(run.faults["gain_loss"][:, 3]))
+    assert sigma[20] < 0.1 * sigma[0]
