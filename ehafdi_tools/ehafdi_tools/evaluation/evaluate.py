@@ -58,9 +58,10 @@ def main(argv=None) -> int:
     parser.add_argument("--in-model-windows", type=positive_int, default=5000, help="in-model windows of --robustness")
     parser.add_argument("--windows", type=positive_int, default=100, help="windows per case of --robustness")
     parser.add_argument("--commission", type=non_negative_int, default=None, metavar="N",
-                        help="commission each case's (with --prognostics: each run's) unit on N healthy step tests "
-                             "of its own first, as the monitor node does; 0: a unit not commissioned (the default "
-                             f"with --cases and --compare; --prognostics: {COMMISSION_WINDOWS})"),
+                        help="commission each case's (with --prognostics and --trajectory: each run's) unit on N "
+                             "healthy step tests of its own first, as the monitor node does; 0: a unit not "
+                             "commissioned (the default with --cases and --compare; --prognostics and --trajectory: "
+                             f"{COMMISSION_WINDOWS})"),
     parser.add_argument("--supply-pressure-unmeasured", action="store_true",
                         help="with --cases: the monitor has no supply-pressure transducer (by default it reads "
                              "supply_pressure_mpa, or the nominal, as the node set does)")
@@ -125,7 +126,8 @@ def main(argv=None) -> int:
             print(f"ehafdi-eval: wrote the robustness tables to {args.out}", file=sys.stderr)
         return 0
     if run is not None:
-        rows = trajectory(run, diagnoser, args.eol_pct, progress=True)
+        rows = trajectory(run, diagnoser, args.eol_pct, progress=True,
+                          commission=COMMISSION_WINDOWS if args.commission is None else args.commission)
         write_results(args.out, rows, TRAJECTORY_COLUMNS)
         print(f"ehafdi-eval: wrote the prognosis after each of {len(rows)} step tests to {args.out}", file=sys.stderr)
         return 0

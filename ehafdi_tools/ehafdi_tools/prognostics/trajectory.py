@@ -6,9 +6,10 @@ import csv
 
 import numpy as np
 
+from ehafdi_monitor.core.diagnosis.commissioning import COMMISSION_WINDOWS
 from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser
 from ehafdi_monitor.core.prognosis.trend import PrognosisConfig
-from ehafdi_tools.evaluation.cases import CASE_COLUMNS, diagnoses, read_cases
+from ehafdi_tools.evaluation.cases import CASE_COLUMNS, commission_units, diagnoses, read_cases
 from ehafdi_tools.prognostics.evaluate import trajectory_rows
 
 
@@ -29,11 +30,18 @@ def read_trajectory(path) -> dict:
     return cases
 
 
-def trajectory(cases: dict, diagnoser: Diagnoser, eol_pct: float, progress: bool = False) -> list[dict]:
+def trajectory(cases: dict, diagnoser: Diagnoser, eol_pct: float, progress: bool = False,
+               commission: int = COMMISSION_WINDOWS) -> list[dict]:
     """Diagnose each step test of a run, then run the prognoser over them in order: one row per
-    test with the TRAJECTORY_COLUMNS ('' where not predicted)."""
+    test with the TRAJECTORY_COLUMNS ('' where not predicted). commission: the run's unit is first
+    commissioned on this many healthy step tests of its own (its first test's acquisition), as the
+    monitor does; 0, or a commissioning refused: diagnosed against the tolerance table."""
+    units = None
+    if commission:
+        (unit,) = commission_units({c: np.asarray(v)[:1] for c, v in cases.items()}, diagnoser, commission, progress)
+        units = [unit] * cases["t_h"].size
     per_test = [{} for _ in range(cases["t_h"].size)]
-    for i, _, d, _ in diagnoses(cases, diagnoser, progress):
+    for i, _, d, _ in diagnoses(cases, diagnoser, progress, units=units):
         if not isinstance(d, str):
             verdict = "diagnosed" if d.verdict == "diagnosed" else d.verdict
             per_test[i] = {name: (f.magnitude_pct, f.sigma_pct, verdict) for name, f in d.faults.items()}
