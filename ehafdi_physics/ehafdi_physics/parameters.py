@@ -50,22 +50,16 @@ class EhaParameters:
     time_step_s: float = 10.0e-6                # the largest step of the fixed-step scheme (§6.2)
 
     def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
+        # one pass over the values (the diagnosis builds a parameter set for every replay)
+        values = self.__dict__
+        for name in _PARAMETER_NAMES:
+            value = values[name]
             if not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ParameterError(f"{field.name} must be a finite number, got {value!r}")
-        may_be_zero = {"spool_flow_force_n_per_m", "leakage_m3_per_s_pa", "jack_viscous_ns_per_m",
-                       "static_friction_n", "dynamic_friction_n", "load_stiffness_n_per_m",
-                       "jack_sensor_bandwidth_hz", "spool_sensor_bandwidth_hz",
-                       "return_pressure_pa", "flapper_damping_nms_per_m"}
-        signed = {"load_force_n"}
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if field.name in signed:
+                raise ParameterError(f"{name} must be a finite number, got {value!r}")
+            if name in _SIGNED:
                 continue
-            if value < 0 or (value == 0 and field.name not in may_be_zero):
-                raise ParameterError(f"{field.name} must be {'>= 0' if field.name in may_be_zero else '> 0'}, "
-                                     f"got {value!r}")
+            if value < 0 or (value == 0 and name not in _MAY_BE_ZERO):
+                raise ParameterError(f"{name} must be {'>= 0' if name in _MAY_BE_ZERO else '> 0'}, got {value!r}")
         if self.return_pressure_pa >= self.supply_pressure_pa:
             raise ParameterError("return_pressure_pa must be below supply_pressure_pa")
         if self.dynamic_friction_n > self.static_friction_n:
@@ -103,6 +97,14 @@ class EhaParameters:
         """Short hash of every value: a trained model is only valid for the parameters it was trained on."""
         payload = json.dumps(dataclasses.asdict(self), sort_keys=True).encode()
         return hashlib.sha256(payload).hexdigest()[:16]
+
+
+_PARAMETER_NAMES = tuple(f.name for f in dataclasses.fields(EhaParameters))
+_MAY_BE_ZERO = frozenset({"spool_flow_force_n_per_m", "leakage_m3_per_s_pa", "jack_viscous_ns_per_m",
+                          "static_friction_n", "dynamic_friction_n", "load_stiffness_n_per_m",
+                          "jack_sensor_bandwidth_hz", "spool_sensor_bandwidth_hz",
+                          "return_pressure_pa", "flapper_damping_nms_per_m"})
+_SIGNED = frozenset({"load_force_n"})
 
 
 @dataclass(frozen=True)

@@ -263,7 +263,9 @@ def write_recording(args, progress: bool = True) -> str:
     decimals = max(4, math.ceil(math.log10(rate)) + 1)
     reading_every = int(round(config["supply_pressure_period_s"] * rate))
     pressure_pa = config["supply_pressure_mpa"] * 1e6          # as the node publishes it on supply_pressure
-    with open(args.record, "w") as f, tqdm(total=total, desc="recording", unit="s", unit_scale=1.0 / rate,
+    # the bar counts recorded seconds (a sample count scaled by 1/rate shows float noise in its total)
+    with open(args.record, "w") as f, tqdm(total=round(total / rate, 6), desc="recording", unit="s",
+                                          bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]",
                                           file=sys.stderr, disable=not progress) as bar:
         f.write(",".join(RECORD_COLUMNS) + "\n")
         done = 0
@@ -278,7 +280,7 @@ def write_recording(args, progress: bool = True) -> str:
                        _column(b.jack_m, "%.9e"), _column(b.spool_m, "%.9e"), _column(pressure, "%.9g"))
             f.write("".join(",".join(fields) + "\n" for fields in zip(*columns)))
             done += n
-            bar.update(n)
+            bar.update(min(n / rate, bar.total - bar.n))
     return (f"wrote a recording of {args.tests} step tests ({total} samples at {rate:g} Hz, {total / rate:.1f} s; "
             f"unit {config.unit_text()}) to {args.record}")
 
