@@ -2,7 +2,7 @@
 
 float64 damage_pct                # damage now [%], from the fitted trend
 float64 damage_sigma_pct
-float64 rate_pct_per_h            # growth rate now [%/h]
+float64 rate_pct_per_h            # growth rate now [% per operating hour]
 float64 rate_sigma_pct_per_h
 string model                      # linear, exponential, or none (too few diagnoses)
 float64 model_probability         # posterior probability of that model
