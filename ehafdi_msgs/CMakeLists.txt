@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Prognosis.msg"
   "msg/FleetHealth.msg"
   "srv/RecordMaintenance.srv"
+  "srv/EvidenceBlocks.srv"
   DEPENDENCIES builtin_interfaces std_msgs
 )
 

@@ -23,13 +23,14 @@ from ehafdi_physics.parameters import EhaParameters
 from ehafdi_physics.step_test import STEP_M, WINDOW_S, simulate_step_tests
 from ehafdi_sim.core.actuator import Actuator
 
-SECTIONS = ("simulation", "diagnosis", "feature_node", "ros")
+SECTIONS = ("simulation", "diagnosis", "feature_node", "ros", "evidence")
 # The fleet run (--fleet N): faults (clogging, gain loss in %) given in turn to the actuators, each
 # well inside its level, so every diagnosis can be checked; the noise of the paper's Table III.
 FLEET_CASES = ((0.0, 0.0), (7.0, 0.0), (0.0, 12.0), (17.0, 0.0), (2.0, 7.0), (12.0, 17.0))
 FLEET_NOISE_M = (10e-6, 1e-6)
 FLEET_ROLES = ("simulator", "feature", "monitor", "summary")
 FLEET_BLOCK_S = 0.1       # the sensor blocks of config/fleet.yaml
+EVIDENCE_TARGET_PCT = 0.2  # of a core per actuator, at one alarm a minute
 LATENCY_TARGET_MS = 20.0
 # Diagnoses in each actuator's history before a fleet run: the prognoser's full window (400) and
 # then some, as after hours of service, so the run measures its steady state, not its first minute.
@@ -579,24 +580,15 @@ def _one_process_per_node_run(seconds: float, domain_id: int, start_timeout_s: f
     from ehafdi_common.contract import HEALTH, HEALTH_QOS
     from ehafdi_msgs.msg import Health
 
-    prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
-
-    def executable(package, name):
-        for prefix in prefixes:
-            path = os.path.join(prefix, "lib", package, name)
-            if os.path.exists(path):
-                return path
-        raise RuntimeError(f"{package}/{name} is not installed: source scripts/env.sh")
-
     folder = tempfile.mkdtemp(prefix="ehafdi-bench-nodes-")
     env = dict(isolated_environment(domain_id), ROS_HOME=folder)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     common = ["--ros-args", "-r", "__ns:=/eha"]
     simulator = ["-p", f"noise_jack_sigma_m:={FLEET_NOISE_M[0]}", "-p", f"noise_spool_sigma_m:={FLEET_NOISE_M[1]}",
                  "-p", "clogging_pct:=7.0"]
-    commands = {"simulator": [executable("ehafdi_sim", "simulator_node"), *common, *simulator],
-                "feature": [executable("ehafdi_monitor", "feature_node"), *common],
-                "monitor": [executable("ehafdi_monitor", "monitor_node"), *common]}
+    commands = {"simulator": [_executable("ehafdi_sim", "simulator_node"), *common, *simulator],
+                "feature": [_executable("ehafdi_monitor", "feature_node"), *common],
+                "monitor": [_executable("ehafdi_monitor", "monitor_node"), *common]}
     procs, health = {}, []
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
@@ -625,6 +617,221 @@ def _one_process_per_node_run(seconds: float, domain_id: int, start_timeout_s: f
         context.try_shutdown()
         shutil.rmtree(folder, ignore_errors=True)
     return cpu
+
+
+# ---- evidence: what keeping the raw data behind every alarm costs one actuator ---------------
+
+def _threads_cpu_ns(pid: int) -> int:
+    """CPU nanoseconds of every thread of a process so far (schedstat: finer than /proc/stat's ticks)."""
+    total = 0
+    for task in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{task}/schedstat") as f:
+                total += int(f.read().split()[0])
+        except (FileNotFoundError, ProcessLookupError):
+            pass                     # a thread that ended: its time is in no other count, and small
+    return total
+
+
+def _per_diagnosis_evidence_us(repeats: int = 2000) -> float:
+    """CPU of what the evidence adds to one diagnosis in the monitor: the health and prognosis
+    serialised and kept, and the features message's bytes kept (rclpy's conversion, as the node)."""
+    from rclpy.serialization import serialize_message
+
+    from ehafdi_monitor.core.health.evidence import EvidenceRing
+    from ehafdi_msgs.msg import Health, Prognosis
+
+    health, prognosis = Health(), Prognosis()
+    health.reason = health.unit_serial = health.model_id = "x" * 40
+    for fault in (health.clogging, health.gain_loss):
+        fault.magnitude_pct, fault.sigma_pct = 7.0, 0.1
+    features = bytes(2400)               # a features message of a 0.25 s window's samples
+    ring = EvidenceRing(12.0, {"/eha/health", "/eha/prognosis"})
+    start = time.process_time()
+    for k in range(repeats):
+        t_ns = k * 500_000_000
+        ring.add("/eha/step_features", t_ns, features)
+        ring.add("/eha/health", t_ns, serialize_message(health))
+        ring.add("/eha/prognosis", t_ns, serialize_message(prognosis))
+    return (time.process_time() - start) / repeats * 1e6
+
+
+def bench_evidence(seconds: float = 20.0, cycles: int = 3, block_s: float = FLEET_BLOCK_S,
+                   files: int = 5, domain_id: int | None = None, start_timeout_s: float = 120.0) -> dict:
+    """The evidence's CPU for one actuator, by its parts, each measured where it runs:
+
+    * the sensor blocks kept: the feature node (its executable, a process of its own, with the
+      simulator's blocks of the fleet's length coming) with `evidence_keep_s` at its default, less
+      the same with 0, in alternating phases of `seconds` (the mean over `cycles` pairs);
+    * a file at one alarm a minute: the feature node's CPU to answer ~/evidence_blocks for the
+      default span (12 s), over its rate without calls; this process's to receive and unpack the
+      reply, as the monitor does; and the writer's thread to write the file (write_mcap);
+    * each diagnosis's messages serialised and kept, at the rate of the fleet's step tests.
+    """
+    domain_id = benchmark_domain(3) if domain_id is None else domain_id
+    import rclpy
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    from ehafdi_common.contract import SENSOR_TOPICS
+    from ehafdi_monitor.core.health.evidence import unpack_blocks
+    from ehafdi_msgs.srv import EvidenceBlocks
+
+    folder = tempfile.mkdtemp(prefix="ehafdi-bench-evidence-")
+    env = dict(isolated_environment(domain_id), ROS_HOME=folder)
+    common = ["--ros-args", "-r", "__ns:=/eha"]
+    simulator = ["-p", f"noise_jack_sigma_m:={FLEET_NOISE_M[0]}", "-p", f"noise_spool_sigma_m:={FLEET_NOISE_M[1]}",
+                 "-p", f"block_period_s:={block_s}", "-p", "step_test_period_s:=0.5", "-p", "clogging_pct:=7.0"]
+    procs = {}
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        for role, (package, name, extra) in {"simulator": ("ehafdi_sim", "simulator_node", simulator),
+                                             "feature": ("ehafdi_monitor", "feature_node", [])}.items():
+            procs[role] = subprocess.Popen([sys.executable, _executable(package, name), *common, *extra], env=env,
+                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        node = Node("bench_evidence", context=context)
+        set_parameters = node.create_client(SetParameters, "/eha/feature_node/set_parameters")
+        blocks = node.create_client(EvidenceBlocks, "/eha/feature_node/evidence_blocks")
+        spinner = SingleThreadedExecutor(context=context)
+        spinner.add_node(node)
+
+        def spin_for(duration_s: float) -> None:
+            end = time.monotonic() + duration_s
+            while time.monotonic() < end:
+                spinner.spin_once(timeout_sec=0.05)
+
+        def call(client, request):
+            for _ in range(2):          # once more if a request went before its reply path was matched
+                future = client.call_async(request)
+                spinner.spin_until_future_complete(future, timeout_sec=5.0)
+                if future.result() is not None:
+                    return future.result()
+                client.remove_pending_request(future)
+            raise RuntimeError(f"evidence bench: {client.srv_name} did not answer")
+
+        def keep(keep_s: float) -> None:
+            value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=keep_s)
+            request = SetParameters.Request(parameters=[Parameter(name="evidence_keep_s", value=value)])
+            if not call(set_parameters, request).results[0].successful:
+                raise RuntimeError(f"evidence bench: evidence_keep_s:={keep_s} refused")
+
+        deadline = time.monotonic() + start_timeout_s
+        while not (set_parameters.service_is_ready() and blocks.service_is_ready()) and time.monotonic() < deadline:
+            spinner.spin_once(timeout_sec=0.1)
+        if not blocks.service_is_ready():
+            raise RuntimeError("evidence bench: the feature node did not come up within the start timeout")
+        pid = procs["feature"].pid
+
+        def feature_cpu_share(duration_s: float) -> float:
+            cpu0, wall0 = _threads_cpu_ns(pid), time.monotonic()
+            spin_for(duration_s)
+            return (_threads_cpu_ns(pid) - cpu0) * 1e-9 / (time.monotonic() - wall0)
+
+        default_keep = 45.0
+        shares = {True: [], False: []}
+        for _ in range(cycles):
+            for on in (False, True):
+                keep(default_keep if on else 0.0)
+                spin_for(2.0)
+                shares[on].append(feature_cpu_share(seconds))
+        spin_for(12.0)                  # the default span kept again
+        span_ns = int(12.0 * 1e9)
+        cpu0, wall0, own, answered, replies = _threads_cpu_ns(pid), time.monotonic(), 0.0, 0, []
+        for _ in range(files):
+            now_ns = node.get_clock().now().nanoseconds
+            start = time.process_time()
+            reply = call(blocks, EvidenceBlocks.Request(from_ns=now_ns - span_ns, to_ns=now_ns))
+            replies.append(unpack_blocks(reply.streams, reply.stamps_ns, reply.sizes, reply.data, SENSOR_TOPICS))
+            own += time.process_time() - start
+            answered += len(reply.sizes)
+            spin_for(1.0)
+        wall = time.monotonic() - wall0
+        answer_s = max((_threads_cpu_ns(pid) - cpu0) * 1e-9 - np.mean(shares[True]) * wall, 0.0) / files
+        node.destroy_node()
+    finally:
+        _stop(procs)
+        context.try_shutdown()
+        shutil.rmtree(folder, ignore_errors=True)
+    write_s = _evidence_write_cpu_s(replies[-1])
+    per_file_s = answer_s + own / files + write_s
+    kept = 100 * (np.array(shares[True]) - np.array(shares[False]))
+    add_us = _block_kept_us(replies[-1])
+    blocks_per_s = len(SENSOR_TOPICS) / block_s
+    per_diagnosis_us = _per_diagnosis_evidence_us()
+    diagnoses_per_s = 1.0 / 0.5
+    # the phases' difference is below their noise: the part is the larger of it and the direct count
+    blocks_pct = max(float(np.mean(kept)), 100 * add_us * 1e-6 * blocks_per_s)
+    parts = {"sensor_blocks_kept": blocks_pct, "files_at_one_a_minute": 100 * per_file_s / 60.0,
+             "diagnoses_kept": 100 * per_diagnosis_us * 1e-6 * diagnoses_per_s}
+    return {"block_s": block_s, "phase_s": seconds, "cycles": cycles,
+            "feature_node_pct_keep_off": [round(100 * v, 3) for v in shares[False]],
+            "feature_node_pct_keep_on": [round(100 * v, 3) for v in shares[True]],
+            "sensor_blocks_kept_pct_per_cycle": [round(float(v), 3) for v in kept],
+            "block_kept_us": round(add_us, 2), "blocks_per_s": blocks_per_s,
+            "blocks_per_file": answered // files,
+            "file_ms": {"feature_node_answer": round(answer_s * 1e3, 2), "monitor_reply": round(own / files * 1e3, 2),
+                        "writer": round(write_s * 1e3, 2)},
+            "per_diagnosis_us": round(per_diagnosis_us, 1),
+            **{f"{name}_pct": round(value, 4) for name, value in parts.items()},
+            "evidence_pct_of_a_core_per_actuator": round(sum(parts.values()), 3),
+            "evidence_target_pct": EVIDENCE_TARGET_PCT}
+
+
+def _block_kept_us(blocks: dict, repeats: int = 20) -> float:
+    """CPU per block of what the feature node adds to each for the evidence (the ring's append and
+    its trimming), on real blocks at their own stamps."""
+    from ehafdi_monitor.core.health.evidence import EvidenceRing
+
+    kept = sorted(((k.t_ns, topic, k.data) for topic, ks in blocks.items() for k in ks), key=lambda m: m[0])
+    span_ns = kept[-1][0] - kept[0][0] + 1
+    ring = EvidenceRing(5.0)
+    start = time.process_time()
+    for r in range(repeats):
+        for t_ns, topic, data in kept:
+            ring.add(topic, t_ns + r * span_ns, data)
+    return (time.process_time() - start) / (repeats * len(kept)) * 1e6
+
+
+def _evidence_write_cpu_s(blocks: dict) -> float:
+    """The writer's CPU for one file of these sensor blocks (and a features, health and prognosis
+    message per step test over their span), written to a temporary folder."""
+    from ehafdi_monitor.core.health.evidence import (
+        EvidenceConfig,
+        EvidenceJob,
+        EvidenceSpan,
+        Kept,
+        full_definition,
+        write_mcap,
+    )
+    from ehafdi_monitor.nodes.monitor_node import installed_msg_text
+
+    stamps = [k.t_ns for kept in blocks.values() for k in kept]
+    start_ns, end_ns = min(stamps), max(stamps)
+    topics = {f"/eha/{name}": kept for name, kept in blocks.items()}
+    windows = range(start_ns, end_ns, 500_000_000)
+    topics.update({"/eha/features": [Kept(t, bytes(2400)) for t in windows]})
+    types = {topic: "ehafdi_msgs/msg/SampleBlock" for topic in topics}
+    types["/eha/features"] = "ehafdi_msgs/msg/StepFeatures"
+    schemas = {name: full_definition(name, installed_msg_text) for name in set(types.values())}
+    with tempfile.TemporaryDirectory(prefix="ehafdi-bench-evidence-") as folder:
+        job = EvidenceJob(os.path.join(folder, "bench.mcap"), EvidenceSpan(start_ns, end_ns), topics, {}, {},
+                          EvidenceConfig(True, folder, 10.0, 2.0, 10, 100.0), "bench_")
+        start = time.thread_time()
+        write_mcap(job.path, job, schemas, types)
+        return time.thread_time() - start
+
+
+def _executable(package: str, name: str) -> str:
+    """An installed node executable of the workspace (lib/<package>/<name>)."""
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        path = os.path.join(prefix, "lib", package, name)
+        if os.path.exists(path):
+            return path
+    raise RuntimeError(f"{package}/{name} is not installed: source scripts/env.sh")
 
 
 def _latency(run: dict) -> dict:
@@ -754,6 +961,8 @@ def main(argv=None) -> int:
     parser = ArgumentParser(prog="ehafdi-bench", description=__doc__)
     parser.add_argument("--batch-size", type=positive_int, default=2000)
     parser.add_argument("--ros-seconds", type=positive_float, default=20.0, help="length of the ROS latency run")
+    parser.add_argument("--evidence-seconds", type=positive_float, default=20.0,
+                        help="length of each evidence-off and evidence-on phase of the evidence run")
     parser.add_argument("--only", choices=SECTIONS, action="append", help="run only these sections (default: all)")
     parser.add_argument("--fleet", metavar="N", type=positive_int,
                         help="only the fleet run: N actuators, one process per role, real time")
@@ -779,7 +988,8 @@ def main(argv=None) -> int:
             bar.update(1)
         return _write(report)
     benches = {"simulation": lambda: bench_simulation(args.batch_size), "diagnosis": bench_diagnosis,
-               "feature_node": bench_feature_node, "ros": lambda: bench_ros(args.ros_seconds)}
+               "feature_node": bench_feature_node, "ros": lambda: bench_ros(args.ros_seconds),
+               "evidence": lambda: bench_evidence(args.evidence_seconds)}
     chosen = [name for name in SECTIONS if name in (args.only or SECTIONS)]
     report = {}
     for name in tqdm(chosen, desc="ehafdi-bench", unit="section", file=sys.stderr):

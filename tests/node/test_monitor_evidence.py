@@ -2,7 +2,8 @@
 (close alarms in one), whose path goes out on /diagnostics, and which diagnoses back through
 ehafdi-eval --recording to what the node published; ~/save_evidence writes one on demand; the
 folder keeps its bounds, oldest first; a folder that cannot be written is a WARN and the node
-goes on; evidence can be switched off, and the sensor subscriptions go with it."""
+goes on; evidence can be switched off. The monitor never subscribes to the sensor blocks: a file
+gets them from the feature node's ~/evidence_blocks, and says so when no feature node answers."""
 import numpy as np
 import pytest
 
@@ -94,6 +95,7 @@ def test_an_alarm_writes_its_evidence_and_it_diagnoses_back_to_what_was_publishe
             node.destroy_node()
 
     md = metadata(path)["ehafdi_evidence"]
+    assert md["sensor_blocks"] == "complete"                            # from the feature node's ring
     assert "clogging level 0 to 2" in md["reason"] and "gain_loss level 0 to 1" in md["reason"]
     assert (md["namespace"], md["unit_serial"], md["model_id"], md["commissioned"]) == \
         ("eha", "eha", monitor.model_id, "false")
@@ -179,21 +181,23 @@ def test_the_folder_keeps_its_bounds_and_a_folder_that_cannot_be_written_is_a_wa
             h.close()
 
 
-def test_evidence_switched_off_takes_its_subscriptions_with_it(ros_context, model_path, tmp_path):
+def test_evidence_switched_off_and_on_and_a_file_without_a_feature_node_says_so(ros_context, model_path, tmp_path):
     from rclpy.parameter import Parameter
 
-    h = Harness(ros_context, model_path, history_dir=str(tmp_path))
+    h = Harness(ros_context, model_path, history_dir=str(tmp_path), evidence_dir=str(tmp_path / "evidence"))
     try:
-        assert spin_until(h.executor, lambda: h.tester.count_subscribers("/eha/jack_position") == 1)
+        assert spin_until(h.executor, lambda: h.tester.count_subscribers("/eha/features") == 1)   # discovered
+        assert h.tester.count_subscribers("/eha/jack_position") == 0     # the blocks come from the feature node
         assert h.monitor.set_parameters([Parameter("evidence", value=False)])[0].successful
-        assert spin_until(h.executor, lambda: h.tester.count_subscribers("/eha/jack_position") == 0)
         response = call(h.tester, h.executor, "/eha/monitor_node/save_evidence")
         assert not response.success and "evidence is off" in response.message
         assert h.monitor.set_parameters([Parameter("evidence", value=True)])[0].successful
-        assert spin_until(h.executor, lambda: h.tester.count_subscribers("/eha/jack_position") == 1)
         response = call(h.tester, h.executor, "/eha/monitor_node/save_evidence")
         assert response.success
         assert h.monitor._writer.wait() and h.monitor._writer.snapshot().written == 1
+        (path,) = evidence_files(tmp_path / "evidence")
+        assert metadata(path)["ehafdi_evidence"]["sensor_blocks"].startswith("no feature node answers on "
+                                                                            "/eha/feature_node/evidence_blocks")
         refused = h.monitor.set_parameters([Parameter("evidence_pre_s", value=600.0)])[0]
         assert not refused.successful and "evidence_pre_s" in refused.reason
         assert h.monitor.set_parameters([Parameter("evidence_post_s", value=5.0)])[0].successful

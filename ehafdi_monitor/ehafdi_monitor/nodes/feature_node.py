@@ -36,6 +36,7 @@ from ehafdi_common.parameters import ChangeCounter, declare_table
 from ehafdi_common.sample_block_wire import WireError, parse_sample_block
 from ehafdi_monitor.core.cascade.model_file import ModelFileError, load_model
 from ehafdi_monitor.core.diagnosis.diagnoser import resolve_model_path
+from ehafdi_monitor.core.health.evidence import EvidenceRing, pack_blocks
 from ehafdi_monitor.core.health.status import RecentCounts, sensor_input_status
 from ehafdi_monitor.core.windows.alignment import feed_windower, node_aligner
 from ehafdi_monitor.core.windows.features import FEATURE_NAMES, N_FEATURES, normalise
@@ -49,6 +50,7 @@ from ehafdi_monitor.core.windows.windowing import (
     window_features,
 )
 from ehafdi_msgs.msg import SampleBlock, StepFeatures
+from ehafdi_msgs.srv import EvidenceBlocks
 
 PROBLEM_MEMORY_S = 5.0       # input problems keep the status at WARN this long
 
@@ -63,6 +65,9 @@ PARAMETERS = {  # the node's one table: name -> ParameterSpec (ehafdi_common.par
     "input_timeout_s": ParameterSpec(1.0, 0.01, 3600.0, "s", "no sensor samples for this long: STALE"),
     "model_file": ParameterSpec("", description="model whose nominal features normalise the features; empty: the "
                                 "shipped model", read_only=True),
+    "evidence_keep_s": ParameterSpec(45.0, 0.0, 300.0, "s", "the raw sensor blocks kept this long for the monitor's "
+                                     "evidence files (~/evidence_blocks); it covers the monitor's evidence_pre_s plus "
+                                     "evidence_post_s and 30 s of merged alarms; 0: none kept"),
 }
 NAN_FEATURES = (math.nan,) * N_FEATURES
 
@@ -89,6 +94,8 @@ class FeatureNode(Node):
         super().__init__("feature_node", **node_kwargs)
         values = declare_table(self, PARAMETERS)
         self.input_timeout_s = values["input_timeout_s"]
+        # the blocks' bytes as received, for the monitor's evidence: a deque append per block
+        self.evidence_blocks = EvidenceRing(values["evidence_keep_s"])
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.parameter_changes = ChangeCounter(self, PARAMETERS)
 
@@ -105,7 +112,9 @@ class FeatureNode(Node):
         for topic in SENSOR_TOPICS:
             self.create_subscription(SampleBlock, topic, partial(self.on_serialized_block, topic), SENSOR_QOS,
                                      raw=True)
+        self.create_service(EvidenceBlocks, "~/evidence_blocks", self._on_evidence_blocks)
 
+        self._block_period_ns = 0
         self.windows_published = 0
         self.windows_valid = 0
         self.windows_invalid = 0
@@ -137,6 +146,18 @@ class FeatureNode(Node):
         for p in parameters:
             if p.name == "input_timeout_s":
                 self.input_timeout_s = p.value
+            elif p.name == "evidence_keep_s":
+                self.evidence_blocks.set_keep(p.value)
+                if p.value == 0:
+                    self.evidence_blocks.clear()
+
+    def _on_evidence_blocks(self, request, response):
+        """The kept blocks of a span, for the monitor's evidence file."""
+        packed = pack_blocks(self.evidence_blocks, SENSOR_TOPICS, request.from_ns, request.to_ns,
+                             self._block_period_ns)
+        response.streams, response.stamps_ns, response.sizes = packed.streams, packed.stamps_ns, packed.sizes
+        response.data, response.message = packed.data, packed.message
+        return response
 
     # ---- input -------------------------------------------------------------------------------
 
@@ -149,6 +170,10 @@ class FeatureNode(Node):
             self.aligner.refuse_malformed(f"{stream} block: {error}")
             self.get_logger().warning(f"{stream} block not read: {error}", throttle_duration_sec=5.0)
             return
+        if self.evidence_blocks.keep_ns > 0:
+            self.evidence_blocks.add(stream, fields.stamp_ns, data)
+            self._block_period_ns = int(fields.values_m.size * fields.sample_period_s * 1e9) \
+                if math.isfinite(fields.sample_period_s) else 0
         self.take_block(stream, *fields)
 
     def on_block(self, stream: str, msg: SampleBlock) -> None:

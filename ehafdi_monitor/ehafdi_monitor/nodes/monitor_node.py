@@ -11,10 +11,8 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import struct
 import sys
 import time
-from functools import partial
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -35,7 +33,6 @@ from ehafdi_common.contract import (
     HEALTH_QOS,
     PROGNOSIS,
     PROGNOSIS_QOS,
-    SENSOR_QOS,
     SENSOR_TOPICS,
     SUPPLY_PRESSURE,
     SUPPLY_PRESSURE_QOS,
@@ -65,6 +62,7 @@ from ehafdi_monitor.core.health.evidence import (
     file_name,
     file_prefix,
     full_definition,
+    unpack_blocks,
 )
 from ehafdi_monitor.core.health.monitoring import ActuatorMonitor
 from ehafdi_monitor.core.prognosis.history import Retention, default_history_dir, store_name
@@ -73,7 +71,7 @@ from ehafdi_monitor.core.prognosis.tracker import HealthTracker
 from ehafdi_monitor.core.prognosis.trend import PrognosisConfig
 from ehafdi_monitor.nodes.messages import health_message, prognosis_message, window_input
 from ehafdi_msgs.msg import Health, Prognosis, SampleBlock, StepFeatures
-from ehafdi_msgs.srv import RecordMaintenance
+from ehafdi_msgs.srv import EvidenceBlocks, RecordMaintenance
 from ehafdi_physics.tolerances import ToleranceTable
 
 # Damage moves over hours: a forecast per step test (every 0.5 s in the simulation) repeats the
@@ -123,8 +121,8 @@ PARAMETERS = {  # the node's one table: name -> ParameterSpec (ehafdi_common.par
                                     "commissioning; empty: the table shipped with ehafdi_physics", read_only=True),
     "evidence": ParameterSpec(True, description="at every alarm (a fault level that rises, a verdict that becomes "
                               "unknown, a status that turns ERROR) write an MCAP file of the raw sensor blocks, "
-                              "features, health, prognosis and /diagnostics around it; the monitor then subscribes to "
-                              "the sensor blocks too"),
+                              "features, health, prognosis and /diagnostics around it (the sensor blocks asked of the "
+                              "feature node, evidence_blocks_service)"),
     "evidence_dir": ParameterSpec("", description="folder of the evidence files; empty: evidence/<actuator> in the "
                                   "history folder", read_only=True),
     "evidence_pre_s": ParameterSpec(10.0, 0.0, 60.0, "s", "an evidence file starts this long before its alarm"),
@@ -134,7 +132,12 @@ PARAMETERS = {  # the node's one table: name -> ParameterSpec (ehafdi_common.par
                                         "first"),
     "evidence_max_mb": ParameterSpec(500.0, 1.0, 1e6, "MB", "evidence kept for the actuator, all files together; the "
                                      "oldest go first"),
+    "evidence_blocks_service": ParameterSpec("feature_node/evidence_blocks", description="the feature node's service "
+                                             "that gives an evidence file its raw sensor blocks (relative names "
+                                             "resolve in the monitor's namespace)", read_only=True),
 }
+BLOCKS_TIMEOUT_S = 5.0    # an evidence file waits this long for its sensor blocks, BLOCKS_ATTEMPTS times,
+BLOCKS_ATTEMPTS = 2       # then is written without them
 # the evidence parameters and the fields of core.health.evidence.EvidenceConfig they set
 EVIDENCE_PARAMETERS = {"evidence": "enabled", "evidence_dir": "directory", "evidence_pre_s": "pre_s",
                        "evidence_post_s": "post_s", "evidence_max_files": "max_files", "evidence_max_mb": "max_mb"}
@@ -341,7 +344,15 @@ class MonitorNode(Node):
         self._watch = AlarmWatch()
         self._writer: EvidenceWriter | None = None
         self._evidence_problem = ""
-        self._block_subscriptions = []
+        try:
+            self._blocks_service = self.resolve_service_name(values["evidence_blocks_service"])
+        except Exception as error:  # noqa: BLE001 - rclpy's name exceptions share no base but Exception
+            self.destroy_node()
+            raise ValueError(f"evidence_blocks_service {values['evidence_blocks_service']!r} is no service name: "
+                             f"{error}") from None
+        self._blocks_client = self.create_client(EvidenceBlocks, self._blocks_service)
+        self._spent_timers: list = []
+        self._sensor_topics = tuple(self._evidence_topics[name] for name in SENSOR_TOPICS)
         self._evidence_on(self.evidence.enabled)
 
     def _default_evidence_dir(self, values: dict) -> str:
@@ -352,7 +363,7 @@ class MonitorNode(Node):
         """Subscribe to the sensor blocks and start the writer, or stop both and forget what was kept."""
         if enabled and self._writer is None:
             try:
-                schemas = {name: full_definition(name, _read_msg) for name in set(self._evidence_types.values())}
+                schemas = {name: full_definition(name, installed_msg_text) for name in set(self._evidence_types.values())}
                 self._writer = EvidenceWriter(schemas, self._evidence_types)
                 self._evidence_problem = ""
             except Exception as error:  # noqa: BLE001 - no evidence then, said on /diagnostics
@@ -361,14 +372,7 @@ class MonitorNode(Node):
                 self.get_logger().error(self._evidence_problem)
                 return
             self._writer.check_folder(self.evidence.directory)
-        if enabled and not self._block_subscriptions:
-            self._block_subscriptions = [
-                self.create_subscription(SampleBlock, name, partial(self._on_block_bytes, self._evidence_topics[name]),
-                                         SENSOR_QOS, raw=True) for name in SENSOR_TOPICS]
         if not enabled:
-            for subscription in self._block_subscriptions:
-                self.destroy_subscription(subscription)
-            self._block_subscriptions = []
             self._ring.clear()
             self._recorder.flush()
 
@@ -383,14 +387,6 @@ class MonitorNode(Node):
         span = self._recorder.due(t_ns)
         if span is not None:
             self._submit(span)
-
-    def _on_block_bytes(self, topic: str, data: bytes) -> None:
-        """A sensor block, kept at the time of its first sample (its header's stamp)."""
-        try:
-            sec, nanosec = struct.unpack_from("<iI" if data[1:2] == b"\x01" else ">iI", data, 4)
-            self._keep(topic, sec * 1_000_000_000 + nanosec, data)
-        except Exception as error:  # noqa: BLE001 - a bad block costs the evidence that block, nothing more
-            self.monitor.callback_error(f"{topic} block not kept: {type(error).__name__}: {error}")
 
     def _evidence_health(self, health: Health, assessment) -> None:
         """After the health is out: keep it, and begin (or extend) a file if it is an alarm."""
@@ -424,7 +420,52 @@ class MonitorNode(Node):
                                      if unit.commissioned and unit.baseline_time_s == unit.baseline_time_s else None)
         job = EvidenceJob(path, span, messages, before, metadata, self.evidence, file_prefix(self.actuator or "eha"),
                           self._ring.latched)
-        return path if self._writer.submit(job) else ""
+        if not self._blocks_client.service_is_ready():
+            return path if self._with_blocks(job, None, f"no feature node answers on "
+                                                        f"{self._blocks_service}") else ""
+        self._ask_blocks(job)
+        return path
+
+    def _ask_blocks(self, job: EvidenceJob, attempt: int = 1) -> None:
+        """Ask the feature node for the span's sensor blocks; the file goes to the writer with
+        them, or after BLOCKS_TIMEOUT_S once more (a request can go before DDS has matched its
+        reply path), and then without them and the reason."""
+        future = self._blocks_client.call_async(EvidenceBlocks.Request(from_ns=job.span.start_ns,
+                                                                      to_ns=job.span.end_ns))
+        done = []
+
+        def finish(reply, problem: str) -> None:
+            if not done:
+                done.append(True)
+                timer.cancel()
+                self._spent_timers.append(timer)     # destroyed on the next diagnostics period, not in its callback
+                if reply is None and attempt < BLOCKS_ATTEMPTS:
+                    self._ask_blocks(job, attempt + 1)
+                else:
+                    self._with_blocks(job, reply, problem)
+
+        def late() -> None:
+            self._blocks_client.remove_pending_request(future)
+            finish(None, f"{self._blocks_service} did not answer within {BLOCKS_TIMEOUT_S:g} s, {attempt} times")
+
+        timer = self.create_timer(BLOCKS_TIMEOUT_S, late)
+        future.add_done_callback(lambda f: finish(f.result(), "" if f.result() is not None else
+                                                  f"{self._blocks_service} failed"))
+
+    def _with_blocks(self, job: EvidenceJob, reply, problem: str) -> bool:
+        """The job with the reply's blocks (or the reason it has none) to the writer."""
+        messages = dict(job.messages)
+        if reply is not None:
+            try:
+                messages.update(unpack_blocks(reply.streams, reply.stamps_ns, reply.sizes, reply.data,
+                                              self._sensor_topics))
+                problem = reply.message
+            except ValueError as error:
+                problem = f"the feature node's blocks not read: {error}"
+        metadata = {**job.metadata, "sensor_blocks": problem or "complete"}
+        if problem:
+            self.get_logger().warning(f"evidence {os.path.basename(job.path)}: sensor blocks: {problem}")
+        return self._writer.submit(job._replace(messages=messages, metadata=metadata))
 
     def _on_save_evidence(self, request, response):
         if not self.evidence.enabled or self._writer is None:
@@ -442,6 +483,8 @@ class MonitorNode(Node):
         """Once a diagnostics period: the statuses kept (and an ERROR one is an alarm), a file
         whose span has passed written, what the writer did logged."""
         now_ns = self._now_ns()
+        while self._spent_timers:
+            self.destroy_timer(self._spent_timers.pop())
         for status in statuses:
             reason = self._watch.status(status.name, status.level[0], status.message)
             if reason:
@@ -531,7 +574,7 @@ def _type_name(kind) -> str:
     return f"{kind.__module__.split('.')[0]}/msg/{kind.__name__}"
 
 
-def _read_msg(package: str, name: str) -> str:
+def installed_msg_text(package: str, name: str) -> str:
     """The text of a .msg file from its package's installed share folder."""
     from ament_index_python.packages import get_package_share_directory
     return (Path(get_package_share_directory(package)) / "msg" / f"{name}.msg").read_text()

@@ -1,7 +1,10 @@
 """Evidence of the monitor's alarms: the raw data around each one, kept as an MCAP file.
 
 The monitor node hands every message it wants kept to an EvidenceRing as the bytes it received
-or published (ROS 2 CDR), with a time of the ROS clock. AlarmWatch says which diagnoses and
+or published (ROS 2 CDR), with a time of the ROS clock. The raw sensor blocks are kept in a ring
+of the feature node, which receives them anyway, and packed for the monitor when it writes a file
+(pack_blocks, unpack_blocks): a subscription of its own to every block would cost the monitor
+more than all the rest of the evidence. AlarmWatch says which diagnoses and
 statuses are alarms: a fault level that rises, a verdict that becomes unknown, a status that
 turns ERROR. EvidenceRecorder decides the span of each file: from pre_s before the alarm to
 post_s after it, one file for alarms within post_s of each other. EvidenceWriter writes the
@@ -159,6 +162,55 @@ class EvidenceRing:
 
     def set_keep(self, keep_s: float) -> None:
         self.keep_ns = int(keep_s * 1e9)
+
+
+
+# ---- the sensor blocks, kept by the feature node and asked for by the monitor ------------------
+
+class PackedBlocks(NamedTuple):
+    """A span's sensor blocks as the EvidenceBlocks service carries them."""
+
+    streams: bytes                 # per block: the index of its topic in the topics asked for
+    stamps_ns: list
+    sizes: list
+    data: bytes                    # the blocks' bytes, one after another
+    message: str                   # '' when they cover the span; else what is missing
+
+
+def pack_blocks(ring: EvidenceRing, topics, from_ns: int, to_ns: int, period_ns: int = 0) -> PackedBlocks:
+    """The blocks of the ring's topics (in the order given) whose stamp is in [from_ns, to_ns], in
+    time order per topic; message says so when the ring no longer reaches back to from_ns (more
+    than period_ns, one block, after it)."""
+    streams, stamps, sizes, parts, late = bytearray(), [], [], [], []
+    for index, topic in enumerate(topics):
+        kept = ring.topics.get(topic, ())
+        if kept and kept[0].t_ns > from_ns + period_ns and from_ns < to_ns:
+            late.append(f"{topic} from {(kept[0].t_ns - from_ns) / 1e9:.1f} s into the span")
+        for k in kept:
+            if from_ns <= k.t_ns <= to_ns:
+                streams.append(index)
+                stamps.append(k.t_ns)
+                sizes.append(len(k.data))
+                parts.append(k.data)
+    message = ("blocks kept only " + ", ".join(late) + " (evidence_keep_s of the feature node)") if late else ""
+    return PackedBlocks(bytes(streams), stamps, sizes, b"".join(parts), message)
+
+
+def unpack_blocks(streams, stamps_ns, sizes, data, topics) -> dict:
+    """{topic: [Kept]} of a packed span, each block's topic the one of its index in topics;
+    ValueError if the fields do not fit together (a reply that is not such a span)."""
+    streams, data = bytes(streams), memoryview(bytes(data))
+    if not len(streams) == len(stamps_ns) == len(sizes) or sum(sizes) != len(data):
+        raise ValueError(f"{len(streams)} blocks, {len(stamps_ns)} stamps, {len(sizes)} sizes for "
+                         f"{len(data)} bytes: not one span of blocks")
+    if streams and max(streams) >= len(topics):
+        raise ValueError(f"stream {max(streams)} of {len(topics)} topics")
+    out: dict = {topic: [] for topic in topics}
+    offset = 0
+    for stream, t_ns, size in zip(streams, stamps_ns, sizes):
+        out[topics[stream]].append(Kept(int(t_ns), bytes(data[offset:offset + size])))
+        offset += size
+    return out
 
 
 class Alarm(NamedTuple):
@@ -545,5 +597,6 @@ class EvidenceWriter:
 
 
 __all__ = ["AlarmWatch", "EVIDENCE_METADATA", "EvidenceConfig", "EvidenceJob", "EvidenceRecorder", "EvidenceResult",
-           "EvidenceRing", "EvidenceSpan", "EvidenceState", "EvidenceWriter", "evidence_metadata", "file_name",
-           "file_prefix", "full_definition", "ordered_messages", "prune", "write_mcap"]
+           "EvidenceRing", "EvidenceSpan", "EvidenceState", "EvidenceWriter", "PackedBlocks", "evidence_metadata",
+           "file_name", "file_prefix", "full_definition", "ordered_messages", "pack_blocks", "prune", "unpack_blocks",
+           "write_mcap"]

@@ -25,6 +25,8 @@ from ehafdi_monitor.core.health.evidence import (
     file_name,
     file_prefix,
     full_definition,
+    pack_blocks,
+    unpack_blocks,
 )
 from helpers.paths import read_only_folder
 from helpers.recordings import decoded_messages, definitions, encode, metadata
@@ -146,6 +148,28 @@ def test_the_ring_keeps_its_span_the_last_latched_message_and_what_a_file_needs(
 
 
 # ---- message definitions -----------------------------------------------------------------------
+
+
+def test_a_span_of_blocks_packs_and_unpacks_to_what_was_kept_and_says_what_it_lacks():
+    topics = ("commanded_position", "jack_position", "spool_position")
+    ring = EvidenceRing(5.0)
+    for k in range(100):                                 # 10 s of 0.1 s blocks; the ring keeps the last 5 s
+        for i, topic in enumerate(topics):
+            ring.add(topic, k * 100_000_000, bytes([i, k]) * (k + 1))
+    packed = pack_blocks(ring, topics, 6_000_000_000, 8_000_000_000, 100_000_000)
+    assert packed.message == ""
+    blocks = unpack_blocks(packed.streams, packed.stamps_ns, packed.sizes, packed.data, topics)
+    for i, topic in enumerate(topics):
+        assert [b.t_ns for b in blocks[topic]] == [k * 100_000_000 for k in range(60, 81)]
+        assert [b.data for b in blocks[topic]] == [bytes([i, k]) * (k + 1) for k in range(60, 81)]
+    late = pack_blocks(ring, topics, 2_000_000_000, 8_000_000_000, 100_000_000)   # starts before the ring
+    assert "jack_position from 2.9 s into the span" in late.message and "evidence_keep_s" in late.message
+    assert len(late.sizes) == 3 * 32                     # what it has: 4.9 s to 8 s
+    with pytest.raises(ValueError, match="not one span of blocks"):
+        unpack_blocks(packed.streams, packed.stamps_ns, packed.sizes, packed.data[:-1], topics)
+    with pytest.raises(ValueError, match="stream 2 of 2 topics"):
+        unpack_blocks(packed.streams, packed.stamps_ns, packed.sizes, packed.data, topics[:2])
+
 
 def test_definitions_are_concatenated_as_rosbag2_does():
     texts = {("p", "Top"): "# top\nint32 a\nInner inner\nq/Other[] others\nstring s\n",
