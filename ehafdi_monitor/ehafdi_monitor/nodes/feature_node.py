@@ -2,7 +2,9 @@
 
 Thin wrapper: alignment is core.alignment, windows (with their pre-step rest and the repair of lost
 samples and spikes) are core.windowing and core.repair, features are core.features, the nominal
-features (normalisation) come from the model file's metadata.
+features (normalisation) come from the model file's metadata. It keeps the raw sensor blocks of
+the last evidence_keep_s for the monitor's evidence files, and gives a span of them on
+~/evidence_blocks.
 """
 
 from __future__ import annotations

@@ -2,9 +2,10 @@
 
 Thin wrapper around core.monitoring.ActuatorMonitor (the Diagnoser that ehafdi-eval uses, and the
 actuator's history and prognosis). It refuses to run without a model trained for the current
-feature pipeline. It keeps the evidence of its alarms (core.health.evidence): the raw sensor
-blocks, features, health, prognosis and its /diagnostics around each alarm, written to MCAP by
-a thread of the core's, after the health is published.
+feature pipeline. It keeps the evidence of its alarms (core.health.evidence): the features,
+health, prognosis and its /diagnostics around each alarm, and the raw sensor blocks of that span
+asked of the feature node (~/evidence_blocks), written to MCAP by a thread of the core's, after
+the health is published.
 """
 
 from __future__ import annotations
