@@ -59,11 +59,12 @@ from ehafdi_monitor.core.health.evidence import (
     EvidenceRecorder,
     EvidenceRing,
     EvidenceWriter,
+    PackedBlocks,
+    check_packed,
     evidence_metadata,
     file_name,
     file_prefix,
     full_definition,
-    unpack_blocks,
 )
 from ehafdi_monitor.core.health.monitoring import ActuatorMonitor
 from ehafdi_monitor.core.prognosis.history import Retention, default_history_dir, store_name
@@ -454,19 +455,20 @@ class MonitorNode(Node):
                                                   f"{self._blocks_service} failed"))
 
     def _with_blocks(self, job: EvidenceJob, reply, problem: str) -> bool:
-        """The job with the reply's blocks (or the reason it has none) to the writer."""
-        messages = dict(job.messages)
+        """The job with the reply's blocks (or the reason it has none) to the writer, whose
+        thread unpacks them: a file's blocks are megabytes, and the health is not to wait."""
+        packed = None
         if reply is not None:
+            packed = PackedBlocks(reply.streams, reply.stamps_ns, reply.sizes, reply.data, reply.message)
             try:
-                messages.update(unpack_blocks(reply.streams, reply.stamps_ns, reply.sizes, reply.data,
-                                              self._sensor_topics))
+                check_packed(*packed[:4], self._sensor_topics)
                 problem = reply.message
             except ValueError as error:
-                problem = f"the feature node's blocks not read: {error}"
+                packed, problem = None, f"the feature node's blocks not read: {error}"
         metadata = {**job.metadata, "sensor_blocks": problem or "complete"}
         if problem:
             self.get_logger().warning(f"evidence {os.path.basename(job.path)}: sensor blocks: {problem}")
-        return self._writer.submit(job._replace(messages=messages, metadata=metadata))
+        return self._writer.submit(job._replace(packed=packed, block_topics=self._sensor_topics, metadata=metadata))
 
     def _on_save_evidence(self, request, response):
         if not self.evidence.enabled or self._writer is None:

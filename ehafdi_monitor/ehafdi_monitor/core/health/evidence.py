@@ -196,15 +196,20 @@ def pack_blocks(ring: EvidenceRing, topics, from_ns: int, to_ns: int, period_ns:
     return PackedBlocks(bytes(streams), stamps, sizes, b"".join(parts), message)
 
 
-def unpack_blocks(streams, stamps_ns, sizes, data, topics) -> dict:
-    """{topic: [Kept]} of a packed span, each block's topic the one of its index in topics;
-    ValueError if the fields do not fit together (a reply that is not such a span)."""
-    streams, data = bytes(streams), memoryview(bytes(data))
+def check_packed(streams, stamps_ns, sizes, data, topics) -> None:
+    """ValueError if a packed span's fields do not fit together (a reply that is not such a span)."""
     if not len(streams) == len(stamps_ns) == len(sizes) or sum(sizes) != len(data):
         raise ValueError(f"{len(streams)} blocks, {len(stamps_ns)} stamps, {len(sizes)} sizes for "
                          f"{len(data)} bytes: not one span of blocks")
-    if streams and max(streams) >= len(topics):
+    if len(streams) and max(streams) >= len(topics):
         raise ValueError(f"stream {max(streams)} of {len(topics)} topics")
+
+
+def unpack_blocks(streams, stamps_ns, sizes, data, topics) -> dict:
+    """{topic: [Kept]} of a packed span, each block's topic the one of its index in topics;
+    ValueError as check_packed."""
+    check_packed(streams, stamps_ns, sizes, data, topics)
+    streams, data = bytes(streams), memoryview(bytes(data))
     out: dict = {topic: [] for topic in topics}
     offset = 0
     for stream, t_ns, size in zip(streams, stamps_ns, sizes):
@@ -344,6 +349,8 @@ class EvidenceJob(NamedTuple):
     config: EvidenceConfig
     prefix: str                    # the actuator's files in the folder start with this
     latched: frozenset = frozenset()   # topics whose last message before the span goes in too
+    packed: PackedBlocks | None = None  # the sensor blocks as the feature node gave them, checked
+    block_topics: tuple = ()           # their topics, by stream index (unpacked on the writer's thread)
 
 
 class EvidenceResult(NamedTuple):
@@ -388,8 +395,11 @@ def ordered_messages(job: EvidenceJob):
     """(t_ns, topic, data) of a job's span in time order: each latched topic's last message before
     the span first (at its own time: the state the span starts in), then everything within it."""
     start, end = job.span.start_ns, job.span.end_ns
+    messages = dict(job.messages)
+    if job.packed is not None:
+        messages.update(unpack_blocks(*job.packed[:4], job.block_topics))
     streams = []
-    for topic, kept in job.messages.items():
+    for topic, kept in messages.items():
         inside = sorted(((k.t_ns, topic, k.data) for k in kept if start <= k.t_ns <= end), key=lambda m: m[0])
         if topic in job.latched:
             earlier = [k for k in kept if k.t_ns < start]
@@ -597,6 +607,6 @@ class EvidenceWriter:
 
 
 __all__ = ["AlarmWatch", "EVIDENCE_METADATA", "EvidenceConfig", "EvidenceJob", "EvidenceRecorder", "EvidenceResult",
-           "EvidenceRing", "EvidenceSpan", "EvidenceState", "EvidenceWriter", "PackedBlocks", "evidence_metadata",
-           "file_name", "file_prefix", "full_definition", "ordered_messages", "pack_blocks", "prune", "unpack_blocks",
+           "EvidenceRing", "EvidenceSpan", "EvidenceState", "EvidenceWriter", "PackedBlocks", "check_packed",
+           "evidence_metadata", "file_name", "file_prefix", "full_definition", "ordered_messages", "pack_blocks", "prune", "unpack_blocks",
            "write_mcap"]
