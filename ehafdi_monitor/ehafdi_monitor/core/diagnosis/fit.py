@@ -420,6 +420,7 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
                "model_jack": model_jack, "physics": final_physics, "gains": gains, "intra_sample": intra,
                "spool_lag_s": lag_of(theta_replayed), "state_free": state_free, "theta": theta_replayed,
                "jack_sigma_m": jack_sigma_m, "spool_extra_variance": extra, "jack_extra_variance": jack_extra,
+               "reading_error_m": reading_error, "answer_samples": low_frequency / energy,
                "state": _state_offsets(theta_replayed, layout, state_free)}
     return Refinement(clogging=clogging, gain_loss=gain_loss, covariance=covariance,
                       residual_sigma_m=residual_sigma, plateau_sigma_m=plateau_sigma,

@@ -98,10 +98,19 @@ def late_fit(fit: Refinement, unit: UnitModel | None, jack_sigma_m: float, free:
     sigma = {name: (unit.sigma(name) if unit is not None else 0.0) for name in LATE}
     active = [name for name in LATE if sigma[name] > LATE_ACTIVE[name] or name in free]
     late = slice(n_pre + k_end, n)
-    spool_var = fit.plateau_sigma_m ** 2 + (0.0 if h["spool_extra_variance"] is None
-                                            else h["spool_extra_variance"][n_pre + k_end:])
+    extra = 0.0 if h["spool_extra_variance"] is None else h["spool_extra_variance"][n_pre + k_end:]
+    if h.get("reading_error_m", 0.0) > 0.0:
+        # the spool's answer to a reading error is correlated over answer_samples samples: weighed as
+        # white at its own variance, it would be worth that many times what it says of the loop's
+        # gains, and the loop's gain fitted to it (an error in its input) would read low
+        extra = extra * h["answer_samples"]
+    spool_var = fit.plateau_sigma_m ** 2 + extra
     spool_sd = np.sqrt(np.broadcast_to(spool_var, (n - n_pre - k_end,)))
     jack_extra = h.get("jack_extra_variance")      # the model jack's random walk on a reading error
+    if jack_extra is not None:
+        # a random walk is correlated over the rest of the window: weighed as white at its own
+        # variance it would count each sample's share of it again, and bend the loop's gains to it
+        jack_extra = jack_extra * (n - burn_in)
     jack_sd = np.sqrt(jack_sigma_m ** 2 + (0.0 if jack_extra is None else jack_extra[burn_in:n]))
     jack_sd = np.broadcast_to(jack_sd, (n - burn_in,))
     measured = np.concatenate([h["spool"][late] / spool_sd, h["jack_seen"][burn_in:n] / jack_sd])

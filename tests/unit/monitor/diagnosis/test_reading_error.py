@@ -8,6 +8,7 @@ import pytest
 
 from ehafdi_monitor.core.diagnosis.commissioning import WindowEstimate, commissionable, reading_error
 from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser, WindowTraces, default_model_path
+from ehafdi_monitor.core.diagnosis.novelty import Z_OUTSIDE
 from ehafdi_monitor.core.diagnosis.replay import jack_answer_variance
 from ehafdi_monitor.core.diagnosis.unit import UnitModel
 from ehafdi_monitor.core.windows.windowing import features_of_window
@@ -94,3 +95,20 @@ def test_commissioning_learns_from_a_window_outside_the_tolerances_that_fits_the
     assert commissionable(Window("unknown", {"fits_outside_prior": True}))
     assert not commissionable(Window("unknown", {"fits_outside_prior": False}))
     assert not commissionable(Window("invalid", {})) and not commissionable(None)
+
+
+def test_before_commissioning_a_separate_channel_does_not_read_the_loop_gain_outside_its_tolerance(diagnoser):
+    """The late fit counts the replayed jack's walk over the rest of the window: weighed as white
+    at its own variance, it read the servo-amplifier gain of nominal units 5-9 % low (5-9 prior
+    sigmas), and a quarter of the windows `unknown`."""
+    n = 12
+    windows = simulated_windows(np.zeros(n), np.zeros(n), seed=np.arange(40, 40 + n), noise_jack_m=10e-6,
+                                noise_spool_m=1e-6, separate_jack_channel=np.ones(n))
+    z, verdicts = [], []
+    for _, w in windows:
+        d = diagnoser.diagnose(features_of_window(w), WindowTraces.of_window(w))
+        estimate, _, mean, prior_sigma = d.details["unit_estimates"]["amplifier_gain"]
+        z.append((estimate - mean) / prior_sigma)
+        verdicts.append(d.verdict)
+    assert max(abs(v) for v in z) < Z_OUTSIDE and abs(np.mean(z)) < 2.0, z
+    assert verdicts.count("diagnosed") >= n - 2, verdicts
