@@ -195,7 +195,7 @@ def main(argv=None) -> int:
     finally:
         if demo:
             print(f"demo finished: {nodes[3].diagnoses} diagnoses", flush=True)
-        for node in nodes:
+        for node in reversed(nodes):   # the monitor before the feature node, which gives its last file its blocks
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -205,3 +205,43 @@ def test_evidence_switched_off_and_on_and_a_file_without_a_feature_node_says_so(
         assert h.monitor._ring.keep_ns == int((10.0 + 5.0 + 1.0) * 1e9)
     finally:
         h.close()
+
+
+def test_the_file_collected_when_the_stack_stops_still_gets_its_blocks(ros_context, model_path, tmp_path,
+                                                                       serial_kernel):
+    """The monitor stops first, and asks the feature node for the blocks of the file it was still
+    collecting, spinning the executor for the answer."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from ehafdi_bringup.stack import build_stack
+    from ehafdi_common.contract import HEALTH, HEALTH_QOS
+    from ehafdi_msgs.msg import Health
+
+    folder = tmp_path / "history" / "evidence" / "eha"
+    nodes = build_stack(context=ros_context, console=False, parameters={
+        "simulator_node": {"noise_jack_sigma_m": 10e-6, "noise_spool_sigma_m": 1e-6, "seed": 6},
+        "feature_node": {"model_file": model_path},
+        "monitor_node": {"model_file": model_path, "history_dir": str(tmp_path / "history"),
+                         "auto_commission": False, "evidence_pre_s": 2, "evidence_post_s": 30.0,
+                         "confirmation_windows": 1, "confirmation_votes": 1}})
+    simulator, monitor = nodes[0], nodes[2]
+    listener = Node("stopping_listener", namespace="eha", context=ros_context)
+    health = []
+    listener.create_subscription(Health, HEALTH, health.append, HEALTH_QOS)
+    executor = SingleThreadedExecutor(context=ros_context)
+    for node in [*nodes, listener]:
+        executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: len(health) >= 4, timeout_s=60)
+        simulator.set_parameters([Parameter("clogging_pct", value=12.0)])
+        assert spin_until(executor, lambda: monitor._recorder.pending is not None, timeout_s=10)
+        assert not evidence_files(folder)                        # still collecting: 30 s after the alarm
+    finally:
+        for node in [listener, *reversed(nodes)]:                 # as ehafdi-stack stops
+            node.destroy_node()
+        executor.shutdown()
+    (path,) = evidence_files(folder)
+    assert metadata(path)["ehafdi_evidence"]["sensor_blocks"] == "complete"
+    assert any(topic == "/eha/jack_position" for topic, _, _ in decoded_messages(path))

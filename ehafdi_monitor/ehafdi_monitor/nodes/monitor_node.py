@@ -405,7 +405,7 @@ class MonitorNode(Node):
         if done is not None:
             self._submit(done)
 
-    def _submit(self, span) -> str:
+    def _submit(self, span, stopping: bool = False) -> str:
         """Hand a file to the writer's thread; its path, or '' when the writer is too far behind."""
         self._ring.hold_from_ns = self._recorder.hold_from_ns
         if self._writer is None:
@@ -425,8 +425,27 @@ class MonitorNode(Node):
         if not self._blocks_client.service_is_ready():
             return path if self._with_blocks(job, None, f"no feature node answers on "
                                                         f"{self._blocks_service}") else ""
+        if stopping:
+            return path if self._with_blocks(job, *self._blocks_before_stopping(job)) else ""
         self._ask_blocks(job)
         return path
+
+    def _blocks_before_stopping(self, job: EvidenceJob) -> tuple:
+        """(reply, problem) for the file of a node that is stopping: the executor spun for the
+        answer where it still can be (a process stopped by a signal has shut its context down)."""
+        executor = self.executor
+        if executor is None or not self.context.ok():
+            return None, "the monitor was stopping and could not ask the feature node"
+        future = self._blocks_client.call_async(EvidenceBlocks.Request(from_ns=job.span.start_ns,
+                                                                      to_ns=job.span.end_ns))
+        try:
+            executor.spin_until_future_complete(future, timeout_sec=BLOCKS_TIMEOUT_S)
+        except Exception as error:  # noqa: BLE001 - an executor shut down: the file goes without its blocks
+            return None, f"the monitor was stopping ({type(error).__name__}: {error})"
+        if future.result() is None:
+            self._blocks_client.remove_pending_request(future)
+            return None, f"{self._blocks_service} did not answer as the monitor stopped"
+        return future.result(), ""
 
     def _ask_blocks(self, job: EvidenceJob, attempt: int = 1) -> None:
         """Ask the feature node for the span's sensor blocks; the file goes to the writer with
@@ -557,7 +576,7 @@ class MonitorNode(Node):
         if writer is not None:
             span = self._recorder.flush()            # a file being collected: as far as it goes
             if span is not None:
-                self._submit(span)
+                self._submit(span, stopping=True)
             writer.close(timeout_s=5.0)
             self._writer = None
         if monitor is not None:
