@@ -108,7 +108,7 @@ class Fleet:
         self.add_due(executor, float("inf"))
 
     def destroy(self) -> None:
-        for node in reversed(self.nodes):   # monitors before feature nodes, which give their last files blocks
+        for node in self.nodes:
             try:
                 node.destroy_node()
             except Exception as error:  # noqa: BLE001 - go on destroying the others

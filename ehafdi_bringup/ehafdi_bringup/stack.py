@@ -195,7 +195,9 @@ def main(argv=None) -> int:
     finally:
         if demo:
             print(f"demo finished: {nodes[3].diagnoses} diagnoses", flush=True)
-        for node in reversed(nodes):   # the monitor before the feature node, which gives its last file its blocks
+        if rclpy.ok():
+            nodes[2].finish_evidence(executor)   # its last file, with the feature node's blocks
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -209,8 +209,8 @@ def test_evidence_switched_off_and_on_and_a_file_without_a_feature_node_says_so(
 
 def test_the_file_collected_when_the_stack_stops_still_gets_its_blocks(ros_context, model_path, tmp_path,
                                                                        serial_kernel):
-    """The monitor stops first, and asks the feature node for the blocks of the file it was still
-    collecting, spinning the executor for the answer."""
+    """Before the nodes go, the monitor asks the feature node for the blocks of the file it was
+    still collecting, on the stack's executor."""
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
@@ -239,7 +239,8 @@ def test_the_file_collected_when_the_stack_stops_still_gets_its_blocks(ros_conte
         assert spin_until(executor, lambda: monitor._recorder.pending is not None, timeout_s=10)
         assert not evidence_files(folder)                        # still collecting: 30 s after the alarm
     finally:
-        for node in [listener, *reversed(nodes)]:                 # as ehafdi-stack stops
+        monitor.finish_evidence(executor)                        # as ehafdi-stack stops
+        for node in [*nodes, listener]:
             node.destroy_node()
         executor.shutdown()
     (path,) = evidence_files(folder)

@@ -405,7 +405,7 @@ class MonitorNode(Node):
         if done is not None:
             self._submit(done)
 
-    def _submit(self, span, stopping: bool = False) -> str:
+    def _submit(self, span, stopping: bool = False, executor=None) -> str:
         """Hand a file to the writer's thread; its path, or '' when the writer is too far behind."""
         self._ring.hold_from_ns = self._recorder.hold_from_ns
         if self._writer is None:
@@ -426,14 +426,14 @@ class MonitorNode(Node):
             return path if self._with_blocks(job, None, f"no feature node answers on "
                                                         f"{self._blocks_service}") else ""
         if stopping:
-            return path if self._with_blocks(job, *self._blocks_before_stopping(job)) else ""
+            return path if self._with_blocks(job, *self._blocks_before_stopping(job, executor)) else ""
         self._ask_blocks(job)
         return path
 
-    def _blocks_before_stopping(self, job: EvidenceJob) -> tuple:
-        """(reply, problem) for the file of a node that is stopping: the executor spun for the
-        answer where it still can be (a process stopped by a signal has shut its context down)."""
-        executor = self.executor
+    def _blocks_before_stopping(self, job: EvidenceJob, executor) -> tuple:
+        """(reply, problem) for the file of a node that is stopping: the node set's executor spun
+        for the answer while every node still runs (finish_evidence); none once nodes are being
+        destroyed, or after a signal has shut the context down."""
         if executor is None or not self.context.ok():
             return None, "the monitor was stopping and could not ask the feature node"
         future = self._blocks_client.call_async(EvidenceBlocks.Request(from_ns=job.span.start_ns,
@@ -569,6 +569,14 @@ class MonitorNode(Node):
         # both statuses in one message, as diagnostic_updater publishes a node's statuses
         if not publish_statuses(self, self.diagnostics_publisher, self.on_diagnostics_period()):
             self.monitor.callback_error("diagnostics not published")
+
+    def finish_evidence(self, executor) -> None:
+        """Before a node set stops, on its executor while every node still runs: the file being
+        collected is written now, with its sensor blocks (ehafdi-stack calls it)."""
+        if self._writer is not None:
+            span = self._recorder.flush()
+            if span is not None:
+                self._submit(span, stopping=True, executor=executor)
 
     def destroy_node(self):
         monitor = getattr(self, "monitor", None)   # absent when the model was refused at start
