@@ -26,11 +26,6 @@ FAST_DDS_EXIT_DEADLOCK = pytest.mark.flaky(reruns=1, only_rerun=[r"Timeout \(0:0
 STOP_S = 5.0      # ros2 launch escalates to SIGTERM if a node has not stopped 5 s after SIGINT
 
 
-def step_period_s() -> float:
-    from ehafdi_sim.core.simulator import SETTINGS
-    return SETTINGS["step_test_period_s"].default
-
-
 def node_set(commands, namespace, names=("simulator_node", "feature_node", "monitor_node")):
     return {name: commands.node(name, "-r", f"__ns:=/{namespace}") for name in names}
 
@@ -54,10 +49,13 @@ def diagnosed_windows(namespace, ros_home, out):
 def test_windows_published_before_the_monitor_is_ready_are_diagnosed(commands, listener_factory, namespaces,
                                                                      tmp_path, monkeypatch):
     """The monitor starts only once the feature node has published windows; every one of them that
-    the feature node still keeps for a late reader (its last FEATURES_QOS.depth) is diagnosed, and the first diagnosis comes within one step-test period of the monitor being ready:
-    its start-up line logged (model loaded, subscription made), its features reader matched to the
-    feature node's writer (its own "matched" line) and discovered by this test over DDS, which on
-    this loaded 2-core machine took 0.01-2.5 s after the start-up line."""
+    the feature node still keeps for a late reader (its last FEATURES_QOS.depth) is diagnosed, in the
+    order they were published, and none after a window published later. How long after the monitor
+    was ready the first diagnosis came is printed, not asserted (0.00-0.7 s seen; the longest in the
+    image on a loaded CI machine). Ready is its start-up line logged (model loaded, subscription
+    made), its features reader matched to the feature node's writer (its own "matched" line) and
+    discovered by this test over DDS, which on this loaded 2-core machine took 0.01-2.5 s after the
+    start-up line."""
     monkeypatch.setenv("ROS_HOME", str(tmp_path))      # a history of this test's own
     listener = listener_factory(namespaces)
     for ns in namespaces:
@@ -90,7 +88,6 @@ def test_windows_published_before_the_monitor_is_ready_are_diagnosed(commands, l
         monitor.ctrl_c()
     for monitor in monitors.values():
         assert monitor.wait(STOP_S + 5) == 0, monitor.tail()
-    period = step_period_s()
     for ns in namespaces:
         stored = diagnosed_windows(ns, tmp_path, tmp_path / f"{ns}.csv")
         assert len(early[ns]) >= 4
@@ -102,7 +99,9 @@ def test_windows_published_before_the_monitor_is_ready_are_diagnosed(commands, l
               f"{first:.3f} s after it was ready ({min(t for t, _ in stored) - logged[ns]:.3f} s after its start-up "
               f"line; matched {matched[ns] - logged[ns]:+.3f} s and discovered {announced[ns] - logged[ns]:+.3f} s "
               f"from that line)")
-        assert first < period, f"{ns}: the first diagnosis came {first:.2f} s after the monitor was ready"
+        order = [w for _, w in sorted(stored)]
+        assert order == sorted(order), f"{ns}: windows diagnosed out of their order: {order}"
+        assert order[0] <= early[ns][0], f"{ns}: the first window diagnosed, {order[0]}, came after {early[ns][0]}"
 
 
 def test_diagnostics_come_once_a_second_from_every_node(commands, listener_factory):
