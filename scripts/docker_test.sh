@@ -183,7 +183,7 @@ suites+=(tests/node)
 step "${suites[*]} inside $image, on a network of the container's own"
 # --init: the orphans that the process tests make are reaped, as on a machine; Fast DDS's shared memory
 docker run --name "$pytest_container" --init --network none --shm-size 512m -e PYTHONDONTWRITEBYTECODE=1 \
-    "$image" python3 -m pytest -p no:cacheprovider -q -rs "${suites[@]}" </dev/null >"$logs/pytest.log" 2>&1 \
+    "$image" python3 -m pytest -p no:cacheprovider -q -rfEs "${suites[@]}" </dev/null >"$logs/pytest.log" 2>&1 \
     || { tail -60 "$logs/pytest.log" >&2; fail "the tests in the image (log $logs/pytest.log)"; }
 docker rm "$pytest_container" >/dev/null
 counts="$(grep -E '[0-9]+ passed' "$logs/pytest.log" | tail -1 | sed 's/=//g; s/^ *//; s/ *$//')"
