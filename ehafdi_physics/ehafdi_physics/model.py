@@ -9,6 +9,7 @@ saturation): per-step numpy overhead would dominate, and a compiled loop paralle
 from __future__ import annotations
 
 import functools
+import math
 import types
 
 import numba
@@ -16,10 +17,12 @@ import numpy as np
 
 from ehafdi_physics.parameters import EhaParameters, ParameterError
 
-# Columns of the state array: the actuator, then the two transducers' low-pass filters (§2.7).
-FLAPPER, FLAPPER_SPEED, SPOOL, JACK, JACK_SPEED, STUCK, JACK_READ, JACK_READ_RATE, SPOOL_READ, SPOOL_READ_RATE = \
-    range(10)
-N_STATES = 10
+# Columns of the state array: the actuator, then the two transducers' low-pass filters (§2.7), then
+# the chamber pressures of the plant options (§11), each as its deviation from (P_S + P_R)/2
+# (zero in the reduced model, which has no pressure state).
+FLAPPER, FLAPPER_SPEED, SPOOL, JACK, JACK_SPEED, STUCK, JACK_READ, JACK_READ_RATE, SPOOL_READ, SPOOL_READ_RATE, \
+    CHAMBER_1, CHAMBER_2 = range(12)
+N_STATES = 12
 TIME_STEP = 23   # column of dt in the rows of kernel_setup
 SENSOR_DAMPING = 2.0 ** -0.5    # the transducers' second-order low-pass is a Butterworth one
 ANALOG, REPLAY, SAMPLED = 0, 1, 2   # the controller's jack feedback (see _integrate)
@@ -28,6 +31,11 @@ ANALOG, REPLAY, SAMPLED = 0, 1, 2   # the controller's jack feedback (see _integ
 # speed and spool speed all start above this cannot bring one down to the flush level (1e-200)
 # within its steps (the first stage decays by a few per cent per step at most), so it skips them.
 FLUSH_WATCH = 1e-100
+PLANT = 42      # column of a kernel row that is 1 when the general jack of §11.4 runs (a plant option on)
+# The orifice law's laminar transition (§11.1): below this pressure drop an edge's flow turns from
+# the square root to linear, so its conductance stays finite where the drop passes zero.
+ORIFICE_TRANSITION_PA = 1.0e4
+NEWTON_ITERATIONS = 40      # of the general jack's implicit step; it converges in 2 to 4
 
 
 def initial_state(n_cases: int, jack_m: float = 0.0) -> np.ndarray:
@@ -57,8 +65,18 @@ def lag_update(bandwidth_hz: float, dt: float) -> tuple:
     return (phi[0, 0], phi[0, 1], phi[1, 0], phi[1, 1], start[0], start[1], ramp[0], ramp[1])
 
 
-def _constants(time_step_s: float, *params: EhaParameters) -> np.ndarray:
-    """One row of kernel constants per parameter set, at the time step the kernel runs."""
+def _plant_row(p: EhaParameters, general: bool) -> list:
+    """The plant options' columns of a kernel row (§11), from PLANT on."""
+    on = bool(p.plant_options) or general
+    return [1.0 if on else 0.0, 1.0 if p.valve_law == "orifice" else 0.0, p.bulk_modulus_pa,
+            p.chamber_oil_volume_m3, p.chamber_oil_volume_m3, p.stribeck_velocity_m_s if p.stribeck else 0.0,
+            p.valve_leakage_m3_per_s_pa, p.orifice_coefficient, ORIFICE_TRANSITION_PA, p.supply_pressure_pa,
+            p.return_pressure_pa]
+
+
+def _constants(time_step_s: float, *params: EhaParameters, general: bool = False) -> np.ndarray:
+    """One row of kernel constants per parameter set, at the time step the kernel runs.
+    general: run the general jack of §11.4 even with every plant option off (its tests)."""
     return np.array([[
         p.amplifier_gain_a_per_m, p.max_current_a, p.flapper_inertia, p.effective_flapper_stiffness,
         p.feedback_wire_gain_nm_per_m, p.flapper_damping_nms_per_m, p.flapper_max_m,
@@ -68,6 +86,7 @@ def _constants(time_step_s: float, *params: EhaParameters) -> np.ndarray:
         p.static_friction_n, p.dynamic_friction_n, p.jack_max_m, p.load_force_n,
         p.load_stiffness_n_per_m, time_step_s, p.jack_sensor_bandwidth_hz, p.spool_sensor_bandwidth_hz,
         *lag_update(p.jack_sensor_bandwidth_hz, time_step_s), *lag_update(p.spool_sensor_bandwidth_hz, time_step_s),
+        *_plant_row(p, general),
     ] for p in params])
 
 
@@ -81,15 +100,17 @@ def time_grid(params: EhaParameters, sensor_rate_hz: float) -> tuple[int, float]
     return steps, 1.0 / (sensor_rate_hz * steps)
 
 
-def kernel_setup(params, sensor_rate_hz: float) -> tuple[np.ndarray, int]:
+def kernel_setup(params, sensor_rate_hz: float, general: bool = False) -> tuple[np.ndarray, int]:
     """The kernel's rows of constants at the sensor rate's time step, and its steps per sample.
 
-    params: one EhaParameters, or a sequence of them (one row each) that share time_step_s."""
+    params: one EhaParameters, or a sequence of them (one row each) that share time_step_s.
+    general: the general jack of §11.4 even where every plant option is off (for its tests: it
+    then integrates the reduced model's equations by Newton's method)."""
     sets = (params,) if isinstance(params, EhaParameters) else tuple(params)
     if any(p.time_step_s != sets[0].time_step_s for p in sets):
         raise ValueError("the parameter sets of one kernel call must share time_step_s")
     steps, dt = time_grid(sets[0], sensor_rate_hz)
-    return _constants(dt, *sets), steps
+    return _constants(dt, *sets, general=general), steps
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -145,9 +166,10 @@ def _lag(r, r_rate, x_start, x_end, c, at):
 
 
 @numba.njit(cache=True, inline="always")
-def _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, fb_end, x_com, n_i, gm_i, pfm_i, spool_gain, spool_stiff,
+def _step(x_f, v_f, x_s, x_j, v_j, stuck, q1, q2, fb, fb_end, x_com, n_i, gm_i, pfm_i, spool_gain, spool_stiff,
           constants, flush):
     """One second-order time step of one actuator (docs/model.md §6.2); returns the new state.
+    q1, q2: the chamber pressures of the plant options (§11), unused by the reduced model.
     fb: the controller's jack feedback at the start of the step; fb_end: the one predicted for
     its end (the same for a feedback held over the sample).
     constants: _derived() of its row. flush: zero the decaying states below 1e-200 (FLUSH_WATCH)."""
@@ -166,6 +188,7 @@ def _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, fb_end, x_com, n_i, gm_i, pfm_i, s
                                  k_fe, k_fb, c_f, x_fm)
     vs2 = _spool_speed(xf_p, xs_p, pfm_i, spool_gain, spool_stiff, k_ff, c_s, a_s, inv_a_s, x_sm)
     a0_start = gp2_den * x_s
+    x_s_start = x_s
     x_reach = x_f + dt * v_f + half_dt * dt * acc1     # where the free flapper would end the step
     if abs(x_reach) > x_fm:
         # it strikes a nozzle within the step (inelastic): its speed jumps to zero there, which the
@@ -187,6 +210,10 @@ def _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, fb_end, x_com, n_i, gm_i, pfm_i, s
         x_f, v_f = _end_stop(x_f, v_f, x_fm)
         x_s += half_dt * (vs1 + vs2)
     x_s, _ = _end_stop(x_s, 0.0, x_sm)
+    if constants[48] > 0.0:       # the row's PLANT column, in _derived's tuple
+        # 2'. a plant option on: the general jack of §11.4, its chamber pressures by Newton's method
+        x_j, v_j, stuck, q1, q2 = _jack_general(x_s_start, x_s, x_j, v_j, stuck, q1, q2, constants, flush)
+        return x_f, v_f, x_s, x_j, v_j, stuck, q1, q2
     # 2. valve block (§2.5) and jack with four-case dry friction (§2.6), friction judged on the new spool
     a0 = gp2_den * x_s
     f_r = f_r0 + k_r * (x_j + quarter_dt * v_j)   # the load's mean over the step, less its v' part
@@ -224,7 +251,150 @@ def _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, fb_end, x_com, n_i, gm_i, pfm_i, s
     else:
         v_j = 0.0
     x_j, v_j = _end_stop(x_j + half_dt * (v_start + v_j), v_j, x_jm)
-    return x_f, v_f, x_s, x_j, v_j, v_j == 0.0
+    return x_f, v_f, x_s, x_j, v_j, v_j == 0.0, q1, q2
+
+
+# ---- the general jack of the plant options (docs/model.md §11.4) --------------------------------
+# Its constants, in the tuple of _derived (48 on): PLANT, orifice, c1, c2 (chamber capacitance over
+# dt, 0 incompressible), w_start, w_end, 1/v_S^2, 2 K_l, K_o, p_t^2, dP/2, GQ2, C_L, C_J, h = dt/2M,
+# 1 + h C_J + h K_R dt/2, the chamber pressure bounds q_lo, q_hi, F_SJ - F_DJ, Stribeck on.
+
+@numba.njit(cache=True, inline="always")
+def _edge(k_open, dp, pt2):
+    """Flow through one metering edge, K_o x sign(dp) sqrt|dp| with the laminar transition of
+    §11.1 (exactly sqrt where |dp| >> p_t), and its derivative in dp; k_open = K_o x >= 0."""
+    if k_open <= 0.0:
+        return 0.0, 0.0
+    s2 = dp * dp + pt2
+    root = math.sqrt(math.sqrt(s2))
+    return k_open * dp / root, k_open * (0.5 * dp * dp + pt2) / (s2 * root)
+
+
+@numba.njit(cache=True, inline="always")
+def _chamber_flows(x_s, q1, q2, c):
+    """The valve's flow into chamber 1 and into chamber 2 at spool opening x_s and chamber
+    pressures p_mid + q1, p_mid + q2, each with its derivative in its own pressure (§11.1): the
+    metering edges' orifice flows, or the linear law, and the edges' laminar null leakage."""
+    two_kl = c[55]
+    if c[49] > 0.0:
+        k_o, pt2, half_dp = c[56], c[57], c[58]
+        k_plus = k_o * x_s if x_s > 0.0 else 0.0
+        k_minus = -k_o * x_s if x_s < 0.0 else 0.0
+        f_a, d_a = _edge(k_plus, half_dp - q1, pt2)     # supply -> chamber 1
+        f_b, d_b = _edge(k_minus, half_dp + q1, pt2)    # chamber 1 -> return
+        f_c, d_c = _edge(k_minus, half_dp - q2, pt2)    # supply -> chamber 2
+        f_d, d_d = _edge(k_plus, half_dp + q2, pt2)     # chamber 2 -> return
+        return f_a - f_b - two_kl * q1, -d_a - d_b - two_kl, f_c - f_d - two_kl * q2, -d_c - d_d - two_kl
+    gq2 = c[59]
+    return gq2 * x_s - two_kl * q1, -two_kl, -gq2 * x_s - two_kl * q2, -two_kl
+
+
+@numba.njit(cache=True, inline="always")
+def _sliding_friction(u, d, c):
+    """The friction opposing a jack sliding at speed u in direction d (§11.3), and its derivative
+    in u: Coulomb, plus the Stribeck term that takes it to breakaway as u falls to zero."""
+    if c[67] > 0.0:
+        e = (c[66] * math.exp(-u * u * c[54]))
+        return d * (c[21] + e), -2.0 * d * u * c[54] * e
+    return d * c[21], 0.0
+
+
+@numba.njit(cache=True)
+def _jack_solve(moving, v_start, v_fixed, d, q1s, q2s, n1s, n2s, f_r, p_start, ff_start, x_s, q1, q2, c):
+    """The implicit step of the general jack (§11.4): the trapezoidal rule on the jack and on each
+    chamber's continuity (or the incompressible balance at the end of the step), solved by
+    Newton's method for the end velocity (moving) and both chamber pressures; a chamber past its
+    bound is held there (an active set). v_fixed: the end velocity when not moving. Returns (v, q1, q2)."""
+    a_j = c[18]
+    c1, c2, w_s, w_e, c_l, c_j, h, sat, q_lo, q_hi = c[50], c[51], c[52], c[53], c[60], c[61], c[62], c[63], \
+        c[64], c[65]
+    tol_q = 1e-12 * c[58]
+    v = v_start if moving else v_fixed
+    held1, held2 = False, False
+    bound1, bound2 = 0.0, 0.0
+    for _ in range(3):                      # the unconstrained solve, then with the chambers held
+        for _ in range(NEWTON_ITERATIONS):
+            f1, d1, f2, d2 = _chamber_flows(x_s, q1, q2, c)
+            leak = c_l * (q1 - q2)
+            r1 = c1 * (q1 - q1s) - w_s * n1s - w_e * (f1 - a_j * v - leak)
+            r2 = c2 * (q2 - q2s) - w_s * n2s - w_e * (f2 + a_j * v + leak)
+            j11, j12, j1v = c1 - w_e * (d1 - c_l), -w_e * c_l, w_e * a_j
+            j21, j22, j2v = -w_e * c_l, c2 - w_e * (d2 - c_l), -w_e * a_j
+            if moving:
+                ff, dff = _sliding_friction(v, d, c)
+                # v (1 + h C_J + h K_R dt/2) - (1 - h C_J) V - h A (P_start + P_end) + 2 h f_r + h (Ff_start + Ff_end)
+                rv = (v * sat - (1.0 - h * c_j) * v_start - h * a_j * (p_start + q1 - q2) + 2.0 * h * f_r
+                      + h * (ff_start + ff))
+                jvv = sat + h * dff
+                # eliminate dv = (-rv + h A dq1 - h A dq2) / jvv
+                g = h * a_j / jvv
+                a11, a12, b1 = j11 + j1v * g, j12 - j1v * g, -r1 + j1v * rv / jvv
+                a21, a22, b2 = j21 + j2v * g, j22 - j2v * g, -r2 + j2v * rv / jvv
+            else:
+                a11, a12, b1 = j11, j12, -r1
+                a21, a22, b2 = j21, j22, -r2
+            if held1:
+                a11, a12, b1 = 1.0, 0.0, bound1 - q1
+            if held2:
+                a21, a22, b2 = 0.0, 1.0, bound2 - q2
+            det = a11 * a22 - a12 * a21
+            dq1 = (b1 * a22 - a12 * b2) / det
+            dq2 = (a11 * b2 - a21 * b1) / det
+            q1 += dq1
+            q2 += dq2
+            dv = 0.0
+            if moving:
+                dv = (-rv + h * a_j * (dq1 - dq2)) / jvv
+                v += dv
+            if abs(dq1) <= tol_q and abs(dq2) <= tol_q and abs(dv) <= 1e-15 + 1e-13 * abs(v):
+                break
+        again = False
+        if not held1 and (q1 > q_hi or q1 < q_lo):
+            held1, bound1, again = True, (q_hi if q1 > q_hi else q_lo), True
+        if not held2 and (q2 > q_hi or q2 < q_lo):
+            held2, bound2, again = True, (q_hi if q2 > q_hi else q_lo), True
+        if not again:
+            break
+    return v, q1, q2
+
+
+@numba.njit(cache=True)
+def _jack_general(x_s_start, x_s, x_j, v_j, stuck, q1, q2, c, flush):
+    """One step of the jack with the plant options of §11 (the four-case friction logic of §2.6,
+    the valve and chambers of §11.1-§11.2, the friction of §11.3); returns x_j, v_j, stuck, q1, q2."""
+    half_dt, a_j, f_sj, x_jm, c_l = c[7], c[18], c[20], c[29], c[60]
+    f1, _, f2, _ = _chamber_flows(x_s_start, q1, q2, c)
+    leak = c_l * (q1 - q2)
+    n1s, n2s = f1 - a_j * v_j - leak, f2 + a_j * v_j + leak       # net inflows at the start
+    q1s, q2s = q1, q2
+    p_start = q1 - q2
+    f_r = c[15] + c[16] * (x_j + c[17] * v_j)     # the load's mean over the step, less its v' part
+    if stuck:
+        # at rest over the step: the chambers with the jack held, then friction judged on the forces there
+        _, q1, q2 = _jack_solve(False, 0.0, 0.0, 0.0, q1s, q2s, n1s, n2s, f_r, p_start, 0.0, x_s, q1, q2, c)
+        f0 = a_j * (q1 - q2) - f_r
+        if abs(f0) <= f_sj:
+            return x_j, 0.0, True, q1, q2          # case 1: friction balances every other force
+        d = _sign(f0)                              # case 2: breakaway, from the pressures at rest
+        q1, q2 = q1s, q2s
+    else:
+        d = _sign(v_j)                             # case 3: keeps moving
+    ff_start, _ = _sliding_friction(v_j, d, c)
+    v, q1, q2 = _jack_solve(True, v_j, 0.0, d, q1s, q2s, n1s, n2s, f_r, p_start, ff_start, x_s, q1, q2, c)
+    x_new = x_j + half_dt * (v_j + v)
+    into_stop = (x_new > x_jm and v > 0.0) or (x_new < -x_jm and v < 0.0)
+    if _sign(v) != d or into_stop:
+        # case 4, motion must stop (or an end stop stops it): the chambers again with the jack at rest at the end
+        v = 0.0
+        _, q1, q2 = _jack_solve(False, v_j, 0.0, d, q1s, q2s, n1s, n2s, f_r, p_start, 0.0, x_s, q1s, q2s, c)
+        x_new = x_j + half_dt * v_j
+    if flush:
+        if abs(q1) < 1e-200:
+            q1 = 0.0
+        if abs(q2) < 1e-200:
+            q2 = 0.0
+    x_j, v = _end_stop(x_new, v, x_jm)
+    return x_j, v, v == 0.0, q1, q2
 
 
 @numba.njit(cache=True, inline="always")
@@ -265,11 +435,28 @@ def _derived(row):
     h = 0.5 * dt / mass
     # the terms in v' of the trapezoidal jack: damping, the load spring over the step, valve coupling
     sat = 1.0 + h * c_j + h * k_r * 0.5 * dt
+    # the plant options (§11.4), from 48 on: the chambers' capacitance over dt (0: incompressible),
+    # the weights of the start and end of the step in their continuity equations (trapezoidal,
+    # or the end alone for the algebraic incompressible balance), the chamber pressure bounds
+    # (the linear law's pressure limit, the orifice law's cavitation at zero absolute pressure)
+    beta = row[44]
+    c1 = row[45] / (beta * dt) if beta > 0.0 else 0.0
+    c2 = row[46] / (beta * dt) if beta > 0.0 else 0.0
+    w_start = 0.5 if beta > 0.0 else 0.0
+    v_st = row[47]
+    half_dp, p_mid = 0.5 * (row[51] - row[52]), 0.5 * (row[51] + row[52])
+    orifice = row[43]
+    q_lo, q_hi = (-p_mid, 1e300) if orifice > 0.0 else (-half_dp, half_dp)
+    inv_vst2 = 1.0 / (v_st * v_st) if v_st > 0.0 else 0.0
+    stribeck = 1.0 if v_st > 0.0 else 0.0
     return (gsa, cor_max, 1.0 / j_f, k_fe, k_fb, c_f, dt, 0.5 * dt, x_fm, k_ff, c_s, a_s, 1.0 / a_s, x_sm,
             gp2 / den, f_r0, k_r, 0.25 * dt, a_j, dp, f_sj, f_dj, 2.0 * h, h * a_j, 1.0 - h * c_j,
             1.0 / (sat + h * a_j * b0), 1.0 / sat, b0, 1.0 / b0, x_jm, row[24], row[25],
             row[26], row[27], row[28], row[29], row[30], row[31], row[32], row[33],
-            row[34], row[35], row[36], row[37], row[38], row[39], row[40], row[41])
+            row[34], row[35], row[36], row[37], row[38], row[39], row[40], row[41],
+            row[42], orifice, c1, c2, w_start, 1.0 - w_start, inv_vst2,
+            2.0 * row[48], row[49], row[50] * row[50], half_dp, gq2, c_l, c_j, h, sat, q_lo, q_hi,
+            f_sj - f_dj, stribeck)
 
 
 @numba.njit(cache=True)
@@ -326,6 +513,7 @@ def _integrate(state, gm, gq1, gp1, pfm, c, command, jack_noise, current_noise, 
         x_f, v_f, x_s, x_j, v_j = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4]
         stuck = state[i, 5] > 0.5
         r_j, rj_rate, r_s, rs_rate = state[i, 6], state[i, 7], state[i, 8], state[i, 9]
+        q1, q2 = state[i, 10], state[i, 11]
         jack_lag, spool_lag = constants[30] > 0.0, constants[31] > 0.0
         a_fb = fb_gain[i]
         lsb = fb_lsb[i]
@@ -351,8 +539,9 @@ def _integrate(state, gm, gq1, gp1, pfm, c, command, jack_noise, current_noise, 
                     fb = a_fb * x_j + n_j
                     fb_end = fb + a_fb * dt * v_j
                 x_s_start, x_j_start = x_s, x_j
-                x_f, v_f, x_s, x_j, v_j, stuck = _step(x_f, v_f, x_s, x_j, v_j, stuck, fb, fb_end, x_com, n_i,
-                                                       gm_i, pfm_i, spool_gain, spool_stiff, constants, flush)
+                x_f, v_f, x_s, x_j, v_j, stuck, q1, q2 = _step(x_f, v_f, x_s, x_j, v_j, stuck, q1, q2, fb, fb_end,
+                                                               x_com, n_i, gm_i, pfm_i, spool_gain, spool_stiff,
+                                                               constants, flush)
                 if jack_lag or spool_lag:
                     r_j, rj_rate, r_s, rs_rate = _readings(x_s_start, x_s, x_j_start, x_j, r_j, rj_rate, r_s,
                                                            rs_rate, constants)
@@ -360,6 +549,7 @@ def _integrate(state, gm, gq1, gp1, pfm, c, command, jack_noise, current_noise, 
         state[i, 5] = 1.0 if stuck else 0.0
         state[i, 6], state[i, 7], state[i, 8], state[i, 9] = (r_j if jack_lag else x_j), rj_rate, \
             (r_s if spool_lag else x_s), rs_rate
+        state[i, 10], state[i, 11] = q1, q2
 
 
 @numba.njit(cache=True)
@@ -378,6 +568,7 @@ def _integrate_lockstep(state, gm, gq1, gp1, pfm, c, command, jack_noise, curren
                                state[:, 4].copy())
     stuck = state[:, 5] > 0.5
     r_j, rj_rate, r_s, rs_rate = state[:, 6].copy(), state[:, 7].copy(), state[:, 8].copy(), state[:, 9].copy()
+    q1, q2 = state[:, 10].copy(), state[:, 11].copy()
     v_s = np.zeros(n_cases)
     a_fb = fb_gain.copy()
     spool_gain, spool_stiff = _spool_terms(c[0], gq1, gp1)
@@ -407,9 +598,9 @@ def _integrate_lockstep(state, gm, gq1, gp1, pfm, c, command, jack_noise, curren
                     fb = a_fb[i] * x_j[i] + n_j[i]
                     fb_end = fb + a_fb[i] * dt * v_j[i]
                 x_s_start, x_j_start = x_s[i], x_j[i]
-                x_f[i], v_f[i], x_s[i], x_j[i], v_j[i], stuck[i] = _step(
-                    x_f[i], v_f[i], x_s[i], x_j[i], v_j[i], stuck[i], fb, fb_end, x_com[i], n_i[i], gm[i],
-                    pfm[i], spool_gain[i], spool_stiff[i], constants, flush)
+                x_f[i], v_f[i], x_s[i], x_j[i], v_j[i], stuck[i], q1[i], q2[i] = _step(
+                    x_f[i], v_f[i], x_s[i], x_j[i], v_j[i], stuck[i], q1[i], q2[i], fb, fb_end, x_com[i], n_i[i],
+                    gm[i], pfm[i], spool_gain[i], spool_stiff[i], constants, flush)
                 if jack_lag or spool_lag:
                     r_j[i], rj_rate[i], r_s[i], rs_rate[i] = _readings(x_s_start, x_s[i], x_j_start, x_j[i], r_j[i],
                                                                        rj_rate[i], r_s[i], rs_rate[i], constants)
@@ -419,6 +610,7 @@ def _integrate_lockstep(state, gm, gq1, gp1, pfm, c, command, jack_noise, curren
     state[:, 7] = rj_rate
     state[:, 8] = r_s if spool_lag else x_s
     state[:, 9] = rs_rate
+    state[:, 10], state[:, 11] = q1, q2
 
 
 # One actuator gains nothing from threads and pays their wake-up on every block, which under load
@@ -434,7 +626,8 @@ def interpreted_kernel():
     """_integrate run by CPython, its helpers too: the baseline the benchmark compares with."""
     scope = dict(_integrate.py_func.__globals__)
     for helper in (_step, _end_stop, _flapper_acceleration, _spool_speed, _sample_spool_speed, _near_flush, _derived,
-                   _spool_terms, _sample_input, _sign, _lag, _readings):
+                   _spool_terms, _sample_input, _sign, _lag, _readings, _jack_general, _jack_solve, _chamber_flows,
+                   _edge, _sliding_friction):
         scope[helper.py_func.__name__] = helper.py_func
     return types.FunctionType(_integrate.py_func.__code__, scope, "_integrate_interpreted")
 

@@ -9,7 +9,14 @@ import numpy as np
 
 from ehafdi_physics import model
 from ehafdi_physics.faults import faulted_gains
-from ehafdi_physics.parameters import EhaParameters, ParameterError, changed_parameters, check_change, full_scale_m
+from ehafdi_physics.parameters import (
+    PHYSICAL_CHANGES,
+    EhaParameters,
+    ParameterError,
+    changed_parameters,
+    check_change,
+    full_scale_m,
+)
 
 STEP_M = 0.01            # the paper's test input: a 0.01 m step of commanded jack position
 WINDOW_S = 0.2           # response window after the step (docs/model.md §4, T_sim)
@@ -60,8 +67,13 @@ def case_parameters(params: EhaParameters, changes: Mapping | None, n_cases: int
     names = sorted(changes)
     columns = []
     for name in names:
+        value = changes[name]
+        spec = PHYSICAL_CHANGES.get(name)
+        if spec is not None and (spec.choices or spec.switch):     # by name, or true/false: as numbers
+            value = np.vectorize(lambda v, name=name: check_change(name, v), otypes=[float])(
+                np.asarray(value, dtype=object))
         try:
-            column = np.broadcast_to(np.asarray(changes[name], dtype=float), (n_cases,))
+            column = np.broadcast_to(np.asarray(value, dtype=float), (n_cases,))
         except ValueError:
             raise ParameterError(f"{name}: one value, or one per case ({n_cases}), expected") from None
         columns.append(column)

@@ -81,8 +81,14 @@ def _settings() -> dict:
                                                  "nearly linear); the path is drawn from seed"),
     }
     for name, spec in PHYSICAL_CHANGES.items():
-        table[name] = ParameterSpec(spec.nominal, spec.low, spec.high, spec.unit,
-                                    _change_description(name, spec.description))
+        if spec.choices:        # a plant option by name (docs/model.md §11)
+            table[name] = ParameterSpec(spec.choices[0], description=_change_description(name, spec.description),
+                                        choices=spec.choices)
+        elif spec.switch:
+            table[name] = ParameterSpec(False, description=_change_description(name, spec.description))
+        else:
+            table[name] = ParameterSpec(spec.nominal, spec.low, spec.high, spec.unit,
+                                        _change_description(name, spec.description))
     table.update({
         "unit_serial": ParameterSpec("", description=f"the unit's serial (up to 64 letters, digits and _.:/-, a letter "
                                      f"or digit first), on /diagnostics and in the log; \"\" is the node's "
@@ -162,7 +168,11 @@ def check_value(name: str, value):
             raise ParameterError(f"{name} must be in [{spec.low}, {spec.high}], got {value!r}")
         return value
     if name in PHYSICAL_CHANGES:
-        return check_change(name, value)
+        number = check_change(name, value)
+        change = PHYSICAL_CHANGES[name]
+        if change.choices:      # kept as the user writes it, the type its parameter declares
+            return change.choices[int(number)]
+        return bool(number) if change.switch else number
     return check_setting(name, value, spec)
 
 

@@ -81,6 +81,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     physical = parser.add_argument_group("the world beyond the two faults (factors on the nominal values)")
     for name, spec in PHYSICAL_CHANGES.items():
+        if spec.choices or spec.switch:     # a plant option (docs/model.md §11): by name, or on/off
+            choices = spec.choices or ("on", "off")
+            physical.add_argument("--" + name.replace("_", "-"), choices=choices, default=None,
+                                  help=_escape(f"{spec.description}, default {choices[0 if spec.choices else 1]}"))
+            continue
         physical.add_argument("--" + name.replace("_", "-"), type=in_range(spec.low, spec.high, unit=spec.unit),
                               default=None, help=_escape(f"{spec.description} [{spec.unit}], default {spec.nominal:g}"))
 

@@ -22,7 +22,7 @@ from ehafdi_monitor.core.diagnosis.commissioning import CommissioningError, Wind
 from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser, WindowTraces
 from ehafdi_monitor.core.windows.features import InvalidWindowError
 from ehafdi_monitor.core.windows.windowing import features_of_window
-from ehafdi_physics.parameters import PHYSICAL_CHANGES, EhaParameters, ParameterError, check_change
+from ehafdi_physics.parameters import PHYSICAL_CHANGES, EhaParameters, ParameterError, change_text, check_change
 from ehafdi_physics.step_test import PLANT_TIME_STEP_S, with_time_step
 from ehafdi_sim.core.acquisition import SENSOR_SETTINGS
 from ehafdi_tools.offline import simulated_windows
@@ -239,7 +239,8 @@ def evaluate(cases: dict, diagnoser: Diagnoser, progress: bool = False, acquisit
     units: each case's unit as commissioned already (commission_units)."""
     n = cases["clogging_pct"].size
     inputs = [c for c in result_columns(cases) if c in cases]
-    results = [{c: cases[c][i] for c in inputs} for i in range(n)]
+    named = {c for c in inputs if c in PHYSICAL_CHANGES and (PHYSICAL_CHANGES[c].choices or PHYSICAL_CHANGES[c].switch)}
+    results = [{c: change_text(c, cases[c][i]) if c in named else cases[c][i] for c in inputs} for i in range(n)]
     if commission:
         units = commission_units(cases, diagnoser, commission, progress, acquisition, pressure_measured)
     for i, raw, d, elapsed_ms in diagnoses(cases, diagnoser, progress, acquisition, pressure_measured, units):
