@@ -178,6 +178,27 @@ def test_out_of_range_values_are_refused_with_a_reason_and_the_node_keeps_publis
     assert [b.first_sample_index for b in blocks] == [k * BLOCK_N for k in range(len(blocks))]
 
 
+def test_the_plant_options_start_the_node_and_are_set_live_with_their_types(run_factory):
+    """A fleet file's valve_law: orifice, bulk_modulus_mpa: 1200, stribeck: true (docs/model.md
+    §11) as node parameters; a wrong name or type is refused with a reason and changes nothing."""
+    from rclpy.parameter import Parameter
+
+    run = run_factory(valve_law="orifice", bulk_modulus_mpa=1200, stribeck=True)
+    run.spin_until_samples(200)
+    p = run.node.actuator.params
+    assert (p.valve_law, p.bulk_modulus_pa, p.stribeck) == ("orifice", 1.2e9, True)
+    for name, value, says in (("valve_law", "turbulent", "valve_law must be one of linear, orifice"),
+                              ("stribeck", "yes", "expected 'Type.BOOL'"),      # rclpy's own type check
+                              ("bulk_modulus_mpa", -5.0, "bulk_modulus_mpa")):
+        result = run.node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and says in result.reason, (name, result.reason)
+    assert run.node.actuator.params == p
+    assert run.node.set_parameters([Parameter("valve_law", value="linear")])[0].successful
+    assert run.node.actuator.params.valve_law == "linear"
+    received = run.samples()
+    run.spin_until_samples(received + 500)      # and it keeps publishing
+
+
 def test_published_step_response_matches_the_batch_simulation(run_factory):
     """Noise off: the first step test from rest equals simulate_step_tests of the same case, and
     its features equal offline.simulated_features (times within 0.05 ms, spool within 0.1 %)."""

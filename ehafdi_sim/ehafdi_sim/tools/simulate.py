@@ -56,6 +56,14 @@ def _cli_name(setting: str) -> tuple[str, float]:
     return setting, 1.0
 
 
+def _switch(text: str) -> bool:
+    """on/off (or true/false) as a bool."""
+    value = text.strip().lower()
+    if value not in ("on", "off", "true", "false"):
+        raise argparse.ArgumentTypeError(f"on or off expected, got {text!r}")
+    return value in ("on", "true")
+
+
 def _escape(text: str) -> str:
     return text.replace("%", "%%")
 
@@ -81,10 +89,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     physical = parser.add_argument_group("the world beyond the two faults (factors on the nominal values)")
     for name, spec in PHYSICAL_CHANGES.items():
-        if spec.choices or spec.switch:     # a plant option (docs/model.md §11): by name, or on/off
-            choices = spec.choices or ("on", "off")
-            physical.add_argument("--" + name.replace("_", "-"), choices=choices, default=None,
-                                  help=_escape(f"{spec.description}, default {choices[0 if spec.choices else 1]}"))
+        if spec.choices:        # a plant option by name (docs/model.md §11)
+            physical.add_argument("--" + name.replace("_", "-"), choices=spec.choices, default=None,
+                                  help=_escape(f"{spec.description}, default {spec.choices[0]}"))
+            continue
+        if spec.switch:         # a plant option on or off: a bool, as its simulator setting is
+            physical.add_argument("--" + name.replace("_", "-"), type=_switch, metavar="{on,off}", default=None,
+                                  help=_escape(f"{spec.description}, default off"))
             continue
         physical.add_argument("--" + name.replace("_", "-"), type=in_range(spec.low, spec.high, unit=spec.unit),
                               default=None, help=_escape(f"{spec.description} [{spec.unit}], default {spec.nominal:g}"))

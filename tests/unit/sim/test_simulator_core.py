@@ -349,3 +349,25 @@ def test_stochastic_increments_have_the_gamma_mean_and_variance():
         assert steps.mean() == pytest.approx(0.05 * 0.5, rel=0.01)
         assert steps.var() == pytest.approx(0.05 ** 2 / 2.0 * 0.5, rel=0.02)   # rate^2 / shape per hour
     assert np.all(increments(rng, 0.05, 0.5, np.full(1000, 0.1), "gamma") >= 0)
+
+
+def test_the_plant_options_are_settings_of_their_own_types_and_the_stream_runs_them():
+    """valve_law by name, stribeck a switch, bulk_modulus_mpa a number (an integer will do); the
+    stream is then the batch step test of that plant (docs/model.md §11)."""
+    options = {"valve_law": "orifice", "bulk_modulus_mpa": 1200, "stribeck": True}
+    assert (SETTINGS["valve_law"].default, SETTINGS["stribeck"].default) == ("linear", False)
+    config = SimulatorConfig.from_values({"clogging_pct": 12.0, "gain_loss_pct": 7.0, **options})
+    assert (config["valve_law"], config["stribeck"], config["bulk_modulus_mpa"]) == ("orifice", True, 1200.0)
+    stream = ActuatorStream(config)
+    p = stream.actuator.params
+    assert (p.valve_law, p.bulk_modulus_pa, p.stribeck) == ("orifice", 1.2e9, True)
+    blocks = [stream.next_block(100) for _ in range(32)]
+    command = np.concatenate([b.command_m for b in blocks])
+    jack = np.concatenate([b.jack_m for b in blocks])
+    step = int(np.argmax(command > 0))
+    batch = simulate_step_tests(0.12, 0.07, changes=options)
+    np.testing.assert_array_equal(jack[step:step + 2001], batch.jack_m[0])
+    assert not np.array_equal(batch.jack_m, simulate_step_tests(0.12, 0.07).jack_m)
+    for bad in ({"valve_law": "turbulent"}, {"stribeck": 2}, {"bulk_modulus_mpa": -1.0}):
+        with pytest.raises(ParameterError, match=next(iter(bad))):
+            config.updated(bad)
