@@ -21,6 +21,7 @@ import numpy as np
 
 from ehafdi_common.cli import ArgumentParser, fail, finite_float, non_negative_int, positive_int
 from ehafdi_monitor.core.cascade.cascade import level_from_pct
+from ehafdi_physics.parameters import PHYSICAL_CHANGES, ParameterError, change_text
 from ehafdi_physics.tolerances import ToleranceTable
 from ehafdi_tools.evaluation.cases import (
     CASE_COLUMNS,
@@ -102,10 +103,16 @@ TABLE_HEADER = ("| population | units | diagnosed | unknown | clogging RMS / 95 
                 "not OK |\n|---|---|---|---|---|---|---|---|---|")
 
 
-def _setting(text: str) -> tuple[str, float]:
+def _setting(text: str) -> tuple[str, float | str]:
     name, sep, value = text.partition("=")
     if not sep or name not in OPTIONAL_CASE_COLUMNS:
         raise ValueError(f"--set wants NAME=VALUE with NAME one of {', '.join(OPTIONAL_CASE_COLUMNS)}, got {text!r}")
+    spec = PHYSICAL_CHANGES.get(name)
+    if spec is not None and (spec.choices or spec.switch):     # a plant option: by name, or on/off
+        try:
+            return name, change_text(name, value)
+        except ParameterError as error:
+            raise ValueError(f"--set {error}") from None
     try:
         return name, float(value)
     except ValueError:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ehafdi_monitor.core.cascade.cascade import level_from_pct
+from ehafdi_physics.parameters import check_change
 from ehafdi_sim.core.acquisition import SensorSettings
 
 PAPER_NOISE_UM = (10.0, 1.0)
@@ -45,6 +46,10 @@ SENSOR_FAULTS = (
     ("spool sensor bias 5 um", {"spool": {"bias_m": 5e-6}}, 0.0),
     ("sample clock 2 % off", {}, 0.02),
 )
+# The plant of higher fidelity than the monitor's model (docs/model.md §11), as case columns, and
+# the constant loads it is tested at; its commissioned unit is commissioned on the ground (no load).
+HIGH_FIDELITY = {"valve_law": "orifice", "bulk_modulus_mpa": 1200.0, "stribeck": True}
+HIGH_FIDELITY_LOADS_N = (-5000.0, -2000.0, 0.0, 2000.0, 5000.0)
 DISTURBANCES = (
     ("ADC 16 bits", {"adc_bits": 16}),
     ("ADC 14 bits", {"adc_bits": 14}),
@@ -123,13 +128,20 @@ def _rms(rows: list[dict], truth: dict, fault: str) -> float:
     return float(np.sqrt(np.mean(np.square(err))))
 
 
-def _baseline(diagnoser, commission: int, rng, progress: bool, acquisition: dict | None = None, adc_bits=None):
-    """One nominal unit commissioned on `commission` healthy tests (its loop, its converter)."""
+def plant_columns(plant: dict, n: int) -> dict:
+    """Case columns of a plant's physical changes, as the cases reader holds them (numbers)."""
+    return {name: np.full(n, check_change(name, value)) for name, value in plant.items()}
+
+
+def _baseline(diagnoser, commission: int, rng, progress: bool, acquisition: dict | None = None, adc_bits=None,
+              plant: dict | None = None):
+    """One nominal unit commissioned on `commission` healthy tests (its loop, its converter, its plant)."""
     from ehafdi_tools.evaluation.cases import commission_units
 
     cases = fault_cases(1, rng, top_pct=0.0)
     if adc_bits is not None:
         cases["adc_bits"] = np.full(1, adc_bits)
+    cases.update(plant_columns(plant or {}, 1))
     unit = commission_units(cases, diagnoser, commission, progress, acquisition)[0]
     if isinstance(unit, str):
         raise RuntimeError(f"the nominal unit could not be commissioned: {unit}")
@@ -158,7 +170,8 @@ def run(diagnoser, *, in_model_windows: int = 5000, windows: int = 100, seed: in
     from ehafdi_tools.evaluation.cases import evaluate
 
     rng = np.random.default_rng(seed)
-    out = {"in_model": {}, "physical": [], "sensor_faults": [], "disturbances": [], "commission": commission}
+    out = {"in_model": {}, "physical": [], "sensor_faults": [], "disturbances": [], "high_fidelity": [],
+           "commission": commission}
     cases = in_model_cases(in_model_windows, int(rng.integers(2**31)))
     rows = evaluate(cases, diagnoser, progress=progress)
     counts = outcome_counts(rows, cases)
@@ -199,6 +212,10 @@ def run(diagnoser, *, in_model_windows: int = 5000, windows: int = 100, seed: in
                 rms = row[mode]["clogging_rms_pp"]
                 row[mode]["clogging_rms_vs_in_model"] = rms / baseline_rms if baseline_rms else float("nan")
         out["disturbances"].append(row)
+    plant_unit = _baseline(diagnoser, commission, rng, progress, plant=HIGH_FIDELITY) if commission else None
+    for load in HIGH_FIDELITY_LOADS_N:
+        cases = {**fault_cases(windows, rng), **plant_columns(HIGH_FIDELITY, windows), "load_n": np.full(windows, load)}
+        out["high_fidelity"].append({"load_n": load, **_both(diagnoser, cases, plant_unit, progress)})
     return out
 
 
@@ -244,4 +261,14 @@ def tables(results: dict) -> str:
         rms = " / ".join(f"{r[mode]['clogging_rms_pp']:.3f}" if mode in r and np.isfinite(r[mode]["clogging_rms_pp"])
                          else "-" for mode in modes)
         lines.append(f"| {r['disturbance']} " + cells(r) + f" {rms} |")
+    if results.get("high_fidelity"):
+        plant = ", ".join(f"{k} {v}" for k, v in HIGH_FIDELITY.items())
+        lines += ["", f"### A plant of higher fidelity than the model ({plant}; faults 0-25 %; c: commissioned "
+                  f"on the ground, no load)", "",
+                  "| constant load [N] " + head + " clogging RMS pp (u / c) | gain loss RMS pp (u / c) |",
+                  "|---" + rule + "---|---|"]
+        for r in results["high_fidelity"]:
+            rms = ["/".join(f"{r[mode][f'{fault}_rms_pp']:.3f}" if mode in r and np.isfinite(r[mode][f"{fault}_rms_pp"])
+                            else "-" for mode in modes) for fault in ("clogging", "gain_loss")]
+            lines.append(f"| {r['load_n']:g} " + cells(r) + f" {rms[0]} | {rms[1]} |")
     return "\n".join(lines)

@@ -175,7 +175,8 @@ def test_robustness_tables_have_a_row_per_change(quick_report):
     supply_unmeasured = sum(len(s) for _, column, s in robustness.PHYSICAL if column == "supply_pressure_mpa")
     expected = {"### Physical changes": sum(len(s) for *_, s in robustness.PHYSICAL) + supply_unmeasured,
                 "### Sensor faults": len(robustness.SENSOR_FAULTS),
-                "### Digitisation and disturbances": len(robustness.DISTURBANCES)}
+                "### Digitisation and disturbances": len(robustness.DISTURBANCES),
+                "### A plant of higher fidelity": len(robustness.HIGH_FIDELITY_LOADS_N)}
     for heading, n in expected.items():
         rows = table_rows(markdown, heading)
         assert len(rows) == n, heading
