@@ -68,3 +68,20 @@ def test_the_command_line(tmp_path, capsys):
         writer.writerow({"verdict": "invalid"})
     assert main(["summary", "--cases", str(out), "--results", str(results)]) == 2
     assert "has 1 rows" in capsys.readouterr().err
+
+
+def test_the_plant_options_are_set_by_name_and_read_back(tmp_path, capsys):
+    """--set valve_law=orifice and stribeck=on write the option as a user reads it; the cases
+    reader takes them back as the numbers of its columns; a wrong name is one line and status 2."""
+    out = tmp_path / "units.csv"
+    assert main(["draw", "--units", "3", "--seed", "4", "--set", "valve_law=orifice", "--set", "stribeck=on",
+                 "--set", "bulk_modulus_mpa=1200", "--out", str(out)]) == 0
+    with open(out) as f:
+        rows = list(csv.DictReader(f))
+    assert {(r["valve_law"], r["stribeck"], r["bulk_modulus_mpa"]) for r in rows} == {("orifice", "1", "1200")}
+    cases = read_cases(out)
+    assert np.all(cases["valve_law"] == 1.0) and np.all(cases["stribeck"] == 1.0)
+    capsys.readouterr()
+    assert main(["draw", "--units", "3", "--seed", "4", "--set", "valve_law=turbulent", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "valve_law must be linear or orifice" in err[0], err
