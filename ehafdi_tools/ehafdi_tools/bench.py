@@ -50,6 +50,9 @@ def _best_of(repeats: int, run) -> float:
     return best
 
 
+PLANT_OPTIONS_ON = {"valve_law": "orifice", "bulk_modulus_mpa": 1200.0, "stribeck": True}
+
+
 def bench_simulation(batch_size: int = 2000, real_time_s: float = 2.0) -> dict:
     params = EhaParameters()
     simulate_step_tests(0.0, 0.0)   # compile (or load the cache) outside the timing
@@ -60,6 +63,12 @@ def bench_simulation(batch_size: int = 2000, real_time_s: float = 2.0) -> dict:
     blocks = int(real_time_s / 0.01)
     elapsed = _best_of(3, lambda: [actuator.advance(block) for _ in range(blocks)])
     real_time_factor = real_time_s / elapsed
+    # The same with every plant option of docs/model.md §11 on (the general jack's Newton step).
+    plant = Actuator()
+    plant.set_changes(**PLANT_OPTIONS_ON)
+    plant.advance(block)
+    elapsed = _best_of(3, lambda: [plant.advance(block) for _ in range(blocks)])
+    plant_real_time_factor = real_time_s / elapsed
 
     rng = np.random.default_rng(0)
     clogging, gain_loss = rng.uniform(0, 0.25, batch_size), rng.uniform(0, 0.25, batch_size)
@@ -85,6 +94,9 @@ def bench_simulation(batch_size: int = 2000, real_time_s: float = 2.0) -> dict:
     return {
         "one_actuator_real_time_factor": round(real_time_factor, 1),
         "one_actuator_target_real_time_factor": 50,
+        "one_actuator_plant_options_on_real_time_factor": round(plant_real_time_factor, 1),
+        "one_actuator_plant_options_on_target_real_time_factor": 20,
+        "plant_options_on_vs_off": round(plant_real_time_factor / real_time_factor, 3),
         "batch_step_responses_per_s": round(responses_per_s, 1),
         "batch_target_step_responses_per_s": 500,
         "batch_size": batch_size,

@@ -49,6 +49,8 @@ def test_bench_simulation_section_reports_ratios():
     figures = bench.bench_simulation(batch_size=200, real_time_s=0.2)
     assert figures["one_actuator_real_time_factor"] > 1
     assert figures["batch_speedup_vs_baseline"] > 1
+    ratio = figures["one_actuator_plant_options_on_real_time_factor"] / figures["one_actuator_real_time_factor"]
+    assert figures["plant_options_on_vs_off"] == pytest.approx(ratio, abs=2e-3) and 0 < ratio < 1
 
 
 def test_bench_fleet_ratios_divide_by_one_actuator_in_a_process_per_node():
