@@ -48,6 +48,8 @@ class ParameterSpec:
                 raise ParameterValueError(f"{name} must be one of {', '.join(map(str, self.choices))}, got {value!r}")
             return value
         kind = self.kind
+        if kind in (list, tuple) and self.default and isinstance(self.default[0], float):
+            return self._check_numbers(name, value)
         if kind is bool:
             if not isinstance(value, bool):
                 raise ParameterValueError(f"{name} must be true or false, got {value!r}")
@@ -72,6 +74,22 @@ class ParameterSpec:
         if self.pattern and not re.fullmatch(self.pattern, value):
             raise ParameterValueError(f"{name} must match {self.pattern}, got {value!r}")
         return value
+
+    def _check_numbers(self, name: str, value) -> list:
+        """A float array of the default's length (integers accepted), each within the range."""
+        try:
+            numbers = [v for v in value]
+        except TypeError:
+            numbers = None
+        if numbers is None or len(numbers) != len(self.default) or any(
+                isinstance(v, bool) or not isinstance(v, (int, float)) for v in numbers):
+            raise ParameterValueError(f"{name} must be {len(self.default)} numbers, got {value!r}")
+        numbers = [float(v) for v in numbers]
+        if not all(math.isfinite(v) and (self.low is None or v >= self.low) and (self.high is None or v <= self.high)
+                   for v in numbers):
+            raise ParameterValueError(f"{name} must be {len(self.default)} numbers in [{_number(self.low)}, "
+                                      f"{_number(self.high)}]{' ' + self.unit if self.unit else ''}, got {value!r}")
+        return numbers
 
     def text(self) -> str:
         """The description with its unit and choices, as `ros2 param describe` shows it."""
@@ -101,7 +119,7 @@ def _default(spec: ParameterSpec) -> str:
     if isinstance(spec.default, str):
         return f'"{spec.default}"'
     if isinstance(spec.default, (list, tuple)):
-        return "[" + ", ".join(f'"{v}"' for v in spec.default) + "]"
+        return "[" + ", ".join(_number(v) if isinstance(v, float) else f'"{v}"' for v in spec.default) + "]"
     return _number(spec.default)
 
 

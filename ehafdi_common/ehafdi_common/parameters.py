@@ -23,12 +23,16 @@ def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
 
 
 def _as_declared(parameter, table: Mapping[str, ParameterSpec]):
-    """An integer given for a float parameter, as the float (YAML `12`, `ros2 param set ... 12`)."""
+    """An integer given for a float parameter, as the float (YAML `12`, `ros2 param set ... 12`);
+    integers for a float array likewise."""
     from rclpy.parameter import Parameter
 
     spec = table.get(parameter.name)
     if spec is not None and spec.kind is float and parameter.type_ == Parameter.Type.INTEGER:
         return Parameter(parameter.name, value=float(parameter.value))
+    if (spec is not None and isinstance(spec.default, (list, tuple)) and spec.default
+            and isinstance(spec.default[0], float) and parameter.type_ == Parameter.Type.INTEGER_ARRAY):
+        return Parameter(parameter.name, value=[float(v) for v in parameter.value])
     return parameter
 
 
@@ -48,6 +52,8 @@ def declare_table(node, table: Mapping[str, ParameterSpec],
             overrides[name] = _as_declared(overrides[name], table)
     values = {name: node.declare_parameter(name, spec.default, descriptor(spec)).value
               for name, spec in table.items()}
+    # rclpy sets the concatenation of what its pre-set callbacks return: this one returns the
+    # request as declared, and a node's other pre-set callbacks (counters) return nothing
     node.add_pre_set_parameters_callback(lambda parameters: [_as_declared(p, table) for p in parameters])
 
     def on_set(parameters) -> SetParametersResult:
@@ -79,7 +85,7 @@ class ChangeCounter:
 
     def _requested(self, parameters):
         self.requested += sum(p.name in self.names for p in parameters)
-        return parameters
+        return []       # rclpy sets what every pre-set callback returns, joined: declare_table's list alone
 
     def _applied(self, parameters) -> None:
         self.applied += sum(p.name in self.names for p in parameters)

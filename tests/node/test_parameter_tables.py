@@ -46,3 +46,30 @@ def test_the_docs_tables_are_the_nodes_tables():
     assert set(marked_nodes(text)) == set(NODE_TABLES)
     assert rendered(text) == text, ("docs/parameters.md differs from the nodes' tables: "
                                     "run python -m ehafdi_tools.parameter_docs docs/parameters.md")
+
+
+NODE_CLASSES = {"simulator_node": "SimulatorNode", "feature_node": "FeatureNode", "monitor_node": "MonitorNode"}
+
+
+@pytest.mark.parametrize("node", sorted(NODES))
+def test_an_integer_set_live_for_a_float_parameter_is_taken_as_the_float(node, ros_context, tmp_path, monkeypatch):
+    """`ros2 param set NODE NAME 2` for a float parameter: the node's pre-set hook takes it as 2.0,
+    and a node's own request counters leave the request as it is (rclpy sets what every pre-set
+    callback returns, joined)."""
+    from rclpy.parameter import Parameter
+
+    monkeypatch.setenv("ROS_HOME", str(tmp_path))
+    table = importlib.import_module(NODES[node]).PARAMETERS
+    live = [name for name, spec in table.items() if spec.kind is float and not spec.read_only and not spec.choices
+            and float(spec.default).is_integer() and spec.low is not None and spec.low <= spec.default <= spec.high]
+    assert live, node
+    instance = getattr(importlib.import_module(NODES[node]), NODE_CLASSES[node])(context=ros_context)
+    try:
+        for name in live[:3]:
+            value = int(table[name].default)
+            results = instance.set_parameters([Parameter(name, value=value)])
+            assert [r.successful for r in results] == [True], (name, [r.reason for r in results])
+            got = instance.get_parameter(name).value
+            assert isinstance(got, float) and got == value, name
+    finally:
+        instance.destroy_node()

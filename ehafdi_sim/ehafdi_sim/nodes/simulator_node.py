@@ -127,7 +127,7 @@ class SimulatorNode(Node):
     # Parameters: count, check, apply.
     def _count_request(self, parameters):
         self.requested_changes += sum(p.name in SETTINGS for p in parameters)
-        return parameters
+        return []       # declare_table's pre-set callback returns the request (as declared) to set
 
     def _check_parameters(self, parameters) -> SetParametersResult:
         """Refuse what the descriptors cannot express; _apply_parameters applies the rest."""
