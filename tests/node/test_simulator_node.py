@@ -199,6 +199,25 @@ def test_the_plant_options_start_the_node_and_are_set_live_with_their_types(run_
     run.spin_until_samples(received + 500)      # and it keeps publishing
 
 
+def test_a_command_profile_is_set_live_and_its_band_takes_integers(run_factory):
+    """command_profile random at command_band_hz [0, 10] is refused (a band starts above 0 Hz);
+    [1, 10], integers, is taken as frequencies; the published command then moves between steps."""
+    from rclpy.parameter import Parameter
+
+    run = run_factory(step_test_period_s=0.0)
+    run.spin_until_samples(300)
+    assert list(run.node.get_parameter("command_band_hz").value) == [0.2, 3.0]
+    refused = run.node.set_parameters([Parameter("command_band_hz", value=[0, 10])])[0]
+    assert not refused.successful and "command_band_hz" in refused.reason
+    assert run.node.set_parameters([Parameter("command_band_hz", value=[1, 10]),
+                                    Parameter("command_profile", value="random")])[0].successful
+    assert run.node.stream.config["command_band_hz"] == [1.0, 10.0]
+    received = run.samples()
+    run.spin_until_samples(received + 1000)
+    command = np.concatenate([np.asarray(b.values_m) for b in run.blocks["commanded_position"]])[-800:]
+    assert np.std(command) > 1e-4                 # no step tests: the profile alone moves it
+
+
 def test_published_step_response_matches_the_batch_simulation(run_factory):
     """Noise off: the first step test from rest equals simulate_step_tests of the same case, and
     its features equal offline.simulated_features (times within 0.05 ms, spool within 0.1 %)."""

@@ -31,6 +31,7 @@ from ehafdi_sim.core.acquisition import (
     check_setting,
 )
 from ehafdi_sim.core.actuator import Actuator
+from ehafdi_sim.core.command_profiles import COMMAND_PRESETS, COMMAND_PROFILES, CommandProfile, check_band
 from ehafdi_sim.core.degradation import (
     DEFAULT_SHAPE_PER_H,
     FAULTS,
@@ -126,6 +127,17 @@ def _settings() -> dict:
                                       f"at least {MIN_STEP_TEST_PERIOD_S:g} s (a response window plus rest)"),
         "step_amplitude_m": ParameterSpec(STEP_M, -0.05, 0.05, "m", f"step test amplitude, signed; the monitor's model "
                                     f"knows {STEP_M:g} m steps only and refuses others"),
+        "command_profile": ParameterSpec("steps", description="the command flown besides the step tests, about the "
+                                         "trim position: steps (none), random (band-limited, command_band_hz at "
+                                         "command_rms_mm), doublets (+-command_rms_mm, each half 1/(2 f_high), one "
+                                         "every 1/f_low) or sweep (logarithmic, f_low to f_high and back); seeded",
+                                         choices=COMMAND_PROFILES),
+        "command_band_hz": ParameterSpec([*COMMAND_PRESETS["gentle"][0]], 1e-3, 1e3, "Hz", "[f_low, f_high] of the command "
+                                         "profile; the gentle preset is [0.2, 3.0] (a pilot's or autopilot's small "
+                                         "corrections), the active one [0.2, 10.0] (gust-load and structural-mode "
+                                         "control laws)"),
+        "command_rms_mm": ParameterSpec(COMMAND_PRESETS["gentle"][1], 0.0, 20.0, "mm", "RMS of the random and sweep profiles, "
+                                        "the doublets' amplitude; 2 mm in both presets"),
         "real_time_factor": ParameterSpec(1.0, 0.1, MAX_REAL_TIME_FACTOR, "", "simulated seconds per wall second; the "
                                     "achieved factor is on /diagnostics"),
         "publish_clock": ParameterSpec(False, description="publish the simulated time on /clock, for nodes running with "
@@ -167,6 +179,11 @@ def check_value(name: str, value):
         if not spec.low <= value <= spec.high:
             raise ParameterError(f"{name} must be in [{spec.low}, {spec.high}], got {value!r}")
         return value
+    if isinstance(spec.default, list):
+        try:
+            return spec.check(name, value)
+        except ValueError as error:     # ParameterValueError: the simulator's own kind
+            raise ParameterError(str(error)) from None
     if name in PHYSICAL_CHANGES:
         number = check_change(name, value)
         change = PHYSICAL_CHANGES[name]
@@ -198,6 +215,7 @@ class SimulatorConfig:
             raise ParameterError(f"step_test_period_s must be 0 (no step tests) or at least "
                                  f"{MIN_STEP_TEST_PERIOD_S:g} s, a {WINDOW_S:g} s response window plus "
                                  f"{REST_S:g} s rest, got {period!r}")
+        check_band(values["command_band_hz"], values["sensor_rate_hz"])
         block_s = effective_block_s(values["block_period_s"], values["real_time_factor"])
         if block_s * values["sensor_rate_hz"] > MAX_BLOCK_SAMPLES + 0.5:
             raise ParameterError(f"{block_s:g} s blocks at {values['sensor_rate_hz']:g} Hz hold "
@@ -301,10 +319,15 @@ class ActuatorStream:
                                  seed=config["seed"], changes=config.physical_changes)
         self.actuator.set_monitor_jack(config["monitor_jack_channel"], config["noise_monitor_jack_sigma_m"])
         self.schedule = StepTestSchedule(period_s=config["step_test_period_s"], amplitude_m=config["step_amplitude_m"])
+        self.profile = self._profile(config, 0)
         self.growth = {fault: config.growing_fault(fault, 0.0) for fault in FAULTS}
         self.acquisition = self._acquisition(config)
         self.actuator.set_jack_adc(config.sensor("jack").adc_bits)
         self._pending_rate = None
+
+    def _profile(self, config: SimulatorConfig, start_index: int) -> CommandProfile:
+        return CommandProfile(config["command_profile"], config["command_band_hz"], config["command_rms_mm"] * 1e-3,
+                              self.rate_hz, config["seed"], start_index)
 
     @staticmethod
     def _faults(damage_pct: Mapping) -> FaultState:
@@ -357,6 +380,8 @@ class ActuatorStream:
             self.schedule.amplitude_m = config["step_amplitude_m"]
         if "sensor_rate_hz" in changed:
             self._pending_rate = config["sensor_rate_hz"]
+        elif changed & {"command_profile", "command_band_hz", "command_rms_mm"}:
+            self.profile = self._profile(config, self.physics_index)
 
     def hold(self, position_m: float) -> bool:
         """Follow a position command; False (and counted) when it is outside the stroke."""
@@ -376,6 +401,7 @@ class ActuatorStream:
         self.sample_index = int(round(sim_s * rate))
         self.physics_index = int(round(physics_s * rate))
         self.acquisition = self._acquisition(self.config)
+        self.profile = self._profile(self.config, self.physics_index)
 
     def next_block(self, n: int) -> StreamBlock:
         """The next n published samples of every stream."""
@@ -385,7 +411,8 @@ class ActuatorStream:
         if any(g.grows() for g in self.growth.values()):
             self.actuator.set_faults(self._faults(damage))
         m = self.acquisition.physics_samples_needed(n)
-        command = self.schedule.commands(self.physics_index, m, self.rate_hz)
+        command = self.schedule.commands(self.physics_index, m, self.rate_hz) + self.profile.commands(
+            self.physics_index, m)
         signals = self.actuator.advance_signals(command)
         self.physics_index += m
         out = self.acquisition.acquire(PhysicsSamples(command, signals.jack_true_m, signals.spool_true_m,

@@ -371,3 +371,31 @@ def test_the_plant_options_are_settings_of_their_own_types_and_the_stream_runs_t
     for bad in ({"valve_law": "turbulent"}, {"stribeck": 2}, {"bulk_modulus_mpa": -1.0}):
         with pytest.raises(ParameterError, match=next(iter(bad))):
             config.updated(bad)
+
+
+def test_a_command_profile_is_flown_about_the_trim_besides_the_step_tests():
+    """The stream's command is the step schedule plus the profile, about a held cmd_position; a
+    profile set live starts where the run is, and steps alone are as before."""
+    from ehafdi_sim.core.command_profiles import CommandProfile
+
+    values = {"command_profile": "random", "command_band_hz": [0.2, 10], "seed": 5}
+    stream = ActuatorStream(SimulatorConfig.from_values(values))
+    assert stream.config["command_band_hz"] == [0.2, 10.0]        # integers taken as frequencies
+    first = [stream.next_block(100) for _ in range(20)]
+    assert stream.hold(0.004)
+    later = [stream.next_block(100) for _ in range(20)]
+    command = np.concatenate([b.command_m for b in first + later])
+    reference = CommandProfile("random", (0.2, 10.0), 2e-3, 10_000.0, seed=5)
+    profile = reference.commands(0, 4000)
+    k = np.arange(4000)
+    steps = np.where((k >= 1000) & (k < 2000), 0.01, 0.0) + np.where(k >= 2000, 0.004, 0.0)   # held: steps restart there
+    np.testing.assert_allclose(command, steps + profile, rtol=0, atol=1e-15)
+    # the profile switched off live: the steps alone from the next block
+    stream.configure(stream.config.updated({"command_profile": "steps"}))
+    assert np.all(stream.next_block(100).command_m == 0.004)
+    stream.configure(stream.config.updated({"command_profile": "sweep"}))
+    swept = stream.next_block(100).command_m - 0.004
+    np.testing.assert_allclose(swept, CommandProfile("sweep", (0.2, 10.0), 2e-3, 10_000.0, 5).commands(4100, 100),
+                               rtol=0, atol=1e-15)
+    with pytest.raises(ParameterError, match="command_band_hz"):
+        stream.config.updated({"command_band_hz": [0.2, 6000.0]})
