@@ -34,7 +34,11 @@ def attacks(name: str, descriptor, current) -> list:
     out = []
     wrong = {BOOL: True, INTEGER: 7, DOUBLE: 0.5, STRING: "0.5", BYTES: [b"\x00"] * 3, BOOLS: [True] * 3,
              INTEGERS: [1] * 3, DOUBLES: [1.0] * 3, STRINGS: ["a"]}
-    out += [(value(k, v), f"type {k}") for k, v in wrong.items() if k != kind]
+    # an integer is taken where a float is asked (as that float): for a double, an integer past its range
+    out += [(value(k, v), f"type {k}") for k, v in wrong.items() if k != kind and not (kind == DOUBLE and k == INTEGER)]
+    if kind == DOUBLE:
+        out += [(value(INTEGER, min(math.floor(r.from_value) - 1, 2**63 - 1)), "an integer below range")
+                for r in descriptor.floating_point_range if r.from_value > -2**62]
     out.append((value(NOT_SET, None), "not set (undeclare)"))
     if descriptor.read_only:
         same = {BOOL: current.bool_value, INTEGER: current.integer_value, DOUBLE: current.double_value,
