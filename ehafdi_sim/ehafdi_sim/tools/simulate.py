@@ -14,6 +14,8 @@ run-to-failure trajectory of step tests, written to CSV.
       rate: t_s,command_m,jack_m,spool_m,supply_pressure_pa (an empty field where a sample is lost;
       a pressure reading every supply_pressure_period_s). The input of ehafdi-eval --recording.
       --set takes any of the simulator node's parameters (docs/parameters.md), e.g. unit_seed=7.
+      With --step-test-period-s 0 --seconds S --set command_profile=random, a record of ordinary
+      operation: S seconds of the command profile alone (--set command_band_hz=0.2,10).
 
 Every physical change, disturbance and growth law is described in docs/disturbances.md.
 """
@@ -26,7 +28,7 @@ import sys
 
 import numpy as np
 
-from ehafdi_common.cli import ArgumentParser, in_range, whole_number
+from ehafdi_common.cli import ArgumentParser, in_range, positive_float, whole_number
 from ehafdi_physics.parameters import PHYSICAL_CHANGES, EhaParameters, ParameterError, check_change
 from ehafdi_physics.step_test import PLANT_TIME_STEP_S, SENSOR_RATE_HZ, STEP_M, WINDOW_S, with_time_step
 from ehafdi_sim.core.acquisition import SAMPLE_CLOCK_ERROR, SENSOR_SETTINGS, SENSORS, SensorSettings, check_setting
@@ -40,6 +42,7 @@ from ehafdi_sim.core.degradation import (
     trajectory,
 )
 from ehafdi_sim.core.published import simulate_published_step_tests
+from ehafdi_sim.core.schedule import StepTestSchedule
 from ehafdi_sim.core.simulator import MIN_STEP_TEST_PERIOD_S, SETTINGS, ActuatorStream, SimulatorConfig
 
 UM = 1e-6
@@ -124,8 +127,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     record = parser.add_argument_group("recording (with --record)")
     record.add_argument("--tests", type=whole_number(1, 1_000_000), default=20, help="step tests recorded")
-    record.add_argument("--step-test-period-s", type=in_range(MIN_STEP_TEST_PERIOD_S, 3600.0, unit="s"), default=0.5,
-                        help="time between step commands")
+    record.add_argument("--step-test-period-s", type=in_range(0.0, 3600.0, unit="s"), default=0.5,
+                        help=f"time between step commands; 0: none (then give --seconds), else at least "
+                             f"{MIN_STEP_TEST_PERIOD_S:g}")
+    record.add_argument("--seconds", type=positive_float, default=None,
+                        help="length of the recording (default: its step tests', the first at 0.1 s); with "
+                             "--set command_profile=random (or doublets, sweep) a record of ordinary operation")
     record.add_argument("--time-step-us", type=in_range(0.1, 10.0, unit="us"), default=PLANT_TIME_STEP_S * 1e6,
                         help="largest integration step of the plant (default: that of ehafdi-eval --cases, four "
                              "times finer than the monitor's model; the simulator node runs at 10)")
@@ -235,6 +242,8 @@ def _setting(text: str) -> tuple[str, object]:
             return name, int(value)
         if kind is float:
             return name, float(value)
+        if kind is list:        # numbers, comma-separated: command_band_hz=0.2,10
+            return name, [float(v) for v in value.strip("[]").split(",")]
     except ValueError:
         raise ParameterError(f"--set {name}: {value!r} is not a {kind.__name__}") from None
     return name, value
@@ -256,8 +265,8 @@ def record_config(args) -> SimulatorConfig:
         values.update({f"{sensor}_{name}": getattr(settings, name) for name in SENSOR_SETTINGS})
     values.update(_setting(text) for text in args.settings)
     config = SimulatorConfig.from_values(values)
-    if config["step_test_period_s"] <= 0:
-        raise ParameterError("--record needs step tests: step_test_period_s must be above 0")
+    if config["step_test_period_s"] <= 0 and args.seconds is None:
+        raise ParameterError("--record without step tests (step_test_period_s 0) needs --seconds")
     return config
 
 
@@ -274,7 +283,8 @@ def write_recording(args, progress: bool = True) -> str:
     stream = ActuatorStream(config, nominal=with_time_step(EhaParameters(), args.time_step_us * 1e-6))
     rate = float(config["sensor_rate_hz"])
     first_step_s = stream.schedule.first_step_s
-    total = int(round((first_step_s + args.tests * config["step_test_period_s"]) * rate))
+    seconds = args.seconds if args.seconds is not None else first_step_s + args.tests * config["step_test_period_s"]
+    total = int(round(seconds * rate))
     block = max(1, int(round(RECORD_BLOCK_S * rate)))
     decimals = max(4, math.ceil(math.log10(rate)) + 1)
     reading_every = int(round(config["supply_pressure_period_s"] * rate))
@@ -297,7 +307,12 @@ def write_recording(args, progress: bool = True) -> str:
             f.write("".join(",".join(fields) + "\n" for fields in zip(*columns)))
             done += n
             bar.update(min(n / rate, bar.total - bar.n))
-    return (f"wrote a recording of {args.tests} step tests ({total} samples at {rate:g} Hz, {total / rate:.1f} s; "
+    period = config["step_test_period_s"]
+    tests = StepTestSchedule(period_s=period, first_step_s=first_step_s).step_indices(0, total, rate).size
+    flown = "" if config["command_profile"] == "steps" else (
+        f", command {config['command_profile']} {config['command_band_hz'][0]:g}-{config['command_band_hz'][1]:g} Hz "
+        f"at {config['command_rms_mm']:g} mm")
+    return (f"wrote a recording of {tests} step tests{flown} ({total} samples at {rate:g} Hz, {total / rate:.1f} s; "
             f"unit {config.unit_text()}) to {args.record}")
 
 

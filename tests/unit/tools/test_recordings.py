@@ -258,3 +258,20 @@ def test_a_recording_yields_aligned_blocks_of_its_rows(tmp_path):
         path.write_text("t_s,command_m,jack_m,spool_m\n0,0,0,0\n0.0001,0,0,0\n0.00021,0,0,0\n0.0003,0,0,0\n"
                         "0.0005,0,0,0\n")
         list(open_recording(path).events())
+
+
+def test_a_recording_of_ordinary_operation_flies_the_command_profile(tmp_path, capsys):
+    """--step-test-period-s 0 --seconds S with a command profile: S seconds of that command alone,
+    the same file for the same seed; the closing line says what was flown."""
+    options = ["--step-test-period-s", "0", "--seconds", "2", "--set", "command_profile=random",
+               "--set", "command_band_hz=0.2,10", "--noise-jack-um", "10", "--noise-spool-um", "1", "--seed", "3"]
+    first = record(tmp_path / "a.csv", *options)
+    said = capsys.readouterr().err
+    assert "0 step tests, command random 0.2-10 Hz at 2 mm" in said and "20000 samples" in said
+    record(tmp_path / "b.csv", *options)
+    assert first.read_bytes() == (tmp_path / "b.csv").read_bytes()
+    command = csv_columns(first)["command_m"]
+    assert command.size == 20_000 and np.std(command) > 3e-4
+    assert np.max(np.abs(np.diff(command))) < 5e-5        # no step: a band-limited command
+    assert simulate.main(["--record", str(tmp_path / "c.csv"), "--step-test-period-s", "0"]) == 2
+    assert "needs --seconds" in capsys.readouterr().err
