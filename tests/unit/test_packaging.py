@@ -37,7 +37,7 @@ NOT_ROS = {'ehafdi_common.cli', 'ehafdi_common.parameter_table', 'ehafdi_common.
 # the monitor's core, stage by stage along a window's path; a stage uses only itself and earlier ones
 MONITOR_STAGES = ('windows', 'cascade', 'diagnosis', 'prognosis', 'health')
 # and within the diagnosis, step by step
-DIAGNOSIS_STEPS = ('noise', 'unit', 'replay', 'fit', 'novelty', 'flow_gain', 'levels', 'information', 'commissioning',
+DIAGNOSIS_STEPS = ('noise', 'unit', 'replay', 'fit', 'novelty', 'flow_gain', 'levels', 'information', 'operational_fit', 'commissioning',
                    'diagnoser')
 
 # console scripts of the contract (docs/architecture.md §4.5)

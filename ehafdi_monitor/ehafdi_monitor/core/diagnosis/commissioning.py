@@ -7,6 +7,11 @@ the baseline is the Gaussian product of the windows' likelihoods (each window's 
 the prior taken out again) and the prior once. Afterwards the monitor diagnoses the unit
 against this baseline, and publishes damage as the change since it.
 
+Operational windows (any command) see the unit's constant deviations as a constant offset of
+both damages, which differs from the one step windows see. The first healthy operational windows
+after commissioning measure it (operational_baseline); the monitor then reads operational
+damage from it.
+
 The risk is a unit commissioned worn: its wear would become its baseline, and every later
 damage would read low by it. Automatic commissioning therefore refuses a unit whose damage at
 commissioning is significant against the design (the lower 95 % bound of either past the first
@@ -15,6 +20,7 @@ level boundary); the maintainer commissions it by service after maintenance, kno
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import statistics
 from dataclasses import dataclass
@@ -181,3 +187,33 @@ def commission(windows: Sequence[WindowEstimate], prior: UnitModel, serial: str,
                      model_id=model_id, jack_noise_m=statistics.median(jack) if jack else float("nan"),
                      spool_noise_m=statistics.median(spool) if spool else float("nan"),
                      reading_error_m=reading_error(windows))
+
+
+MIN_OPERATIONAL_WINDOWS = 5   # healthy operational windows the baseline needs to learn from them
+
+
+def operational_baseline(unit: UnitModel, diagnoses: Sequence) -> UnitModel:
+    """The commissioned unit with what its healthy operational windows say of it: their evidence
+    over its damages at commissioning and its held unknowns, a Gauss-Newton step of the step
+    baseline's posterior about the point the windows were diagnosed against (the unit's
+    operational view). Step windows keep the step baseline."""
+    if not unit.commissioned:
+        raise CommissioningError("operational windows refine a commissioned baseline only")
+    fits = [d.details["fit"] for d in diagnoses
+            if d.verdict == "diagnosed" and d.window_kind == "operational" and "fit" in d.details]
+    if len(fits) < MIN_OPERATIONAL_WINDOWS:
+        raise CommissioningError(f"{len(fits)} healthy operational windows: the baseline learns from "
+                                 f"{MIN_OPERATIONAL_WINDOWS} or more")
+    size = len(PARAMETERS)
+    information, score = np.zeros((size, size)), np.zeros(size)
+    for fit in fits:
+        names, normal, projected = fit.evidence
+        index = [INDEX[name] for name in names]
+        information[np.ix_(index, index)] += normal
+        score[index] += projected
+    prior, at = unit.covariance, unit.operational_view().mean
+    posterior = np.linalg.solve(np.eye(size) + prior @ information, prior)     # (I + P H)^-1 P
+    posterior = 0.5 * (posterior + posterior.T)
+    mean = unit.mean + posterior @ (score + information @ (at - unit.mean))
+    return dataclasses.replace(unit, operational_mean=mean, operational_covariance=posterior,
+                               operational_windows=len(fits))

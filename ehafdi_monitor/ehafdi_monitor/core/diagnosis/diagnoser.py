@@ -10,10 +10,15 @@ Used by the monitor node and by the offline tools alike, so both give the same a
    and the main stage's unknowns; where it fails, a main-stage flow-gain loss (flow_gain);
 5. each fault's level (levels): the most probable one given the magnitude and its uncertainty,
    with the probability of every level and a 95 % interval.
+
+A window of ordinary operation (any command) takes another path: what the window can tell of each
+fault (information), and where it can, the operational fit of the same unit model (operational)
+and its novelty test; a fault the window cannot tell is withheld, never guessed.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,9 +31,12 @@ from ehafdi_monitor.core.cascade.model_file import ModelFileError, load_model
 from ehafdi_monitor.core.cascade.pipeline import pipeline_fingerprint
 from ehafdi_monitor.core.diagnosis.fit import RefinementConfig, RefinementError, refine
 from ehafdi_monitor.core.diagnosis.flow_gain import fit_flow_gain
-from ehafdi_monitor.core.diagnosis.levels import FaultEstimate, supply_pressure_ambiguity
-from ehafdi_monitor.core.diagnosis.noise import jack_noise
+from ehafdi_monitor.core.diagnosis.information import gate, window_information
+from ehafdi_monitor.core.diagnosis.levels import FLOW_GAIN_SIGMAS, FaultEstimate, supply_pressure_ambiguity
+from ehafdi_monitor.core.diagnosis.noise import jack_noise, sigma_of_moving
 from ehafdi_monitor.core.diagnosis.novelty import DEFAULT_THRESHOLD, novelty_test
+from ehafdi_monitor.core.diagnosis.operational_fit import fit_operational
+from ehafdi_monitor.core.diagnosis.replay import rest_response
 from ehafdi_monitor.core.diagnosis.unit import UnitModel, prior_unit
 from ehafdi_monitor.core.windows.features import FEATURE_NAMES, normalise
 from ehafdi_monitor.core.windows.windowing import MAX_MESSAGE_SAMPLES
@@ -38,7 +46,8 @@ from ehafdi_physics.tolerances import ToleranceTable
 MODEL_NAME = "ehafdi_model.pt"
 STEP_TOLERANCE = 0.01   # the nets know a 0.01 m step only: accept +-1 % of it
 PHYSICS_ENVELOPE_PCT = (0.0, 50.0)   # the damage range the simulator, and so the fit, covers
-VERDICTS = ("diagnosed", "unknown", "outside_envelope", "invalid")
+VERDICTS = ("diagnosed", "unknown", "outside_envelope", "invalid", "withheld")
+WINDOW_KINDS = ("step", "operational")
 SUPPLY_PRESSURE_ENVELOPE = (0.6, 1.2)   # of the nominal supply pressure: the fit's seed stays near
 MAX_TRACE_SAMPLES = MAX_MESSAGE_SAMPLES   # a window of 0.2 s and its rest at 10 kHz hold 2,201
 JACK_STROKE_M = EhaParameters().jack_max_m   # no command past the end of travel is a step test
@@ -93,6 +102,38 @@ class WindowTraces(NamedTuple):
         return jack, spool
 
 
+class OperationalTraces(NamedTuple):
+    """The measured samples of one window of ordinary operation, and the command the loop followed."""
+
+    command_m: np.ndarray
+    jack_m: np.ndarray
+    spool_m: np.ndarray
+    sample_period_s: float
+
+    @classmethod
+    def of_window(cls, window) -> "OperationalTraces":
+        """The traces of a core.windows.operational.OperationalWindow."""
+        return cls(window.command_m, window.jack_m, window.spool_m, window.sample_period_s)
+
+
+def operational_trace_problem(traces: OperationalTraces) -> str:
+    """Why the samples of an operational window cannot be what they claim to be; '' when they can."""
+    n = len(traces.command_m)
+    if not len(traces.jack_m) == len(traces.spool_m) == n:
+        return f"command, jack and spool samples differ in number ({n}, {len(traces.jack_m)}, {len(traces.spool_m)})"
+    if not 100 <= n <= MAX_TRACE_SAMPLES:
+        return f"{n} samples in one window: outside 100-{MAX_TRACE_SAMPLES}"
+    for name, x in (("command", traces.command_m), ("jack", traces.jack_m), ("spool", traces.spool_m)):
+        if not np.all(np.isfinite(x)):
+            return f"a {name} sample is not finite: the replayed loop needs every one"
+    if np.max(np.abs(traces.command_m)) > JACK_STROKE_M:
+        return f"a command past the jack's {JACK_STROKE_M} m stroke"
+    period = traces.sample_period_s
+    if not (np.isfinite(period) and 1e-6 <= period <= 1e-2):
+        return f"sample period {period!r} s outside 1 us - 10 ms"
+    return ""
+
+
 def trace_problem(traces: WindowTraces) -> str:
     """Why the samples of a window cannot be what they claim to be; '' when they can."""
     n = len(traces.jack_m)
@@ -138,6 +179,9 @@ class Diagnosis:
     iterations: int = 0               # of the refinement
     unit_serial: str = ""             # the unit diagnosed
     commissioned: bool = False        # against its commissioned baseline (else its tolerance prior)
+    window_kind: str = "step"         # one of WINDOW_KINDS
+    bound_sigma_pct: dict = field(default_factory=dict)   # operational: each fault's bound from the window's information
+    withheld: dict = field(default_factory=dict)          # operational: fault -> why the window withholds it
     details: dict = field(default_factory=dict, compare=False)
 
     @property
@@ -147,7 +191,8 @@ class Diagnosis:
     @property
     def named(self) -> bool:
         """Levels may be published as named fault levels."""
-        return self.verdict in ("diagnosed", "outside_envelope") and self.clogging is not None
+        return self.verdict in ("diagnosed", "outside_envelope") and (
+            self.clogging is not None or self.gain_loss is not None)
 
 
 class Diagnoser:
@@ -308,6 +353,75 @@ class Diagnoser:
                                   "fit": fit, "late": novelty.late,
                                   "fits_outside_prior": fits_outside_prior and verdict == "unknown"})
 
+    def diagnose_operational(self, traces: OperationalTraces, supply_pressure_pa: float | None = None,
+                             unit: UnitModel | None = None, damage_since=(0.0, 0.0)) -> Diagnosis:
+        """The diagnosis of one window of ordinary operation. damage_since: the damages (fractions,
+        since commissioning) the monitor last knew the unit at: where the window's information
+        is judged and the fit starts. A fault the window tells too little of is withheld; with
+        both withheld the verdict is 'withheld' and nothing is estimated."""
+        unit = (unit or self.default_unit).operational_view()
+        kind = {"window_kind": "operational", "unit_serial": unit.serial, "commissioned": unit.commissioned}
+        problem = operational_trace_problem(traces)
+        if problem:
+            return Diagnosis("invalid", problem, **kind)
+        params, problem = self.physics_at(supply_pressure_pa)
+        if problem:
+            return Diagnosis("outside_envelope", problem, **kind)
+        jack_sigma, _ = sigma_of_moving(traces.jack_m)
+        spool_sigma, _ = sigma_of_moving(traces.spool_m)
+        rate_hz = 1.0 / float(traces.sample_period_s)
+        total = unit.total_damage(*(min(max(float(v), 0.0), 0.9) for v in damage_since))
+        law = self.refinement.clogging_law
+        information = window_information(unit.physics(params), traces.command_m, rate_hz, *total, jack_sigma,
+                                         spool_sigma, law)
+        bounds = information.bound_sigma_pct
+        withheld = {fault: why for fault, why in gate(information).items() if why}
+        noise = {"jack_noise_m": jack_sigma, "spool_noise_m": spool_sigma, "bound_sigma_pct": bounds,
+                 "withheld": withheld, **kind}
+        if len(withheld) == len(FAULTS):
+            return Diagnosis("withheld", "; ".join(withheld.values()), **noise)
+        try:
+            fit = fit_operational(traces.command_m, traces.jack_m, traces.spool_m, traces.sample_period_s,
+                                  params=params, unit=unit, seed_total=total, spool_sigma_m=spool_sigma,
+                                  jack_sigma_m=jack_sigma, law=law)
+        except RefinementError as error:
+            return Diagnosis("invalid", f"operational fit: {error}", **noise)
+        # what the model leaves, over what the sensors' noise (and a jack record that is not the
+        # loop's own reading, as commissioning measured it) would leave
+        answer = unit.reading_error_m ** 2 * float(np.sum(rest_response(unit.physics(params), rate_hz) ** 2))
+        ratios = {"spool_fit": float(np.mean(fit.spool_residual_m ** 2)) / (spool_sigma ** 2 + answer),
+                  "jack": float(np.mean(fit.jack_flow_residual_m ** 2)) / jack_sigma ** 2}
+        statistic = max(ratios.values())
+        estimate, sigma = np.array([fit.clogging, fit.gain_loss]) * 100.0, fit.sigma * 100.0
+        faults = {name: None if name in withheld else
+                  FaultEstimate.from_estimate(estimate[k], sigma[k], -1, float("nan"), unit.commissioned)
+                  for k, name in enumerate(FAULTS)}
+        # the main stage's flow gain, against what is known of it: a loss beyond that is the third fault
+        flow_sigma = math.hypot(fit.flow_gain_sigma, unit.sigma("flow_gain"))
+        flow = None
+        if -fit.flow_gain_change > FLOW_GAIN_SIGMAS * flow_sigma:
+            flow = FaultEstimate.from_estimate(-fit.flow_gain_change * 100.0, flow_sigma * 100.0, -1, float("nan"),
+                                               unit.commissioned)
+        low, high = PHYSICS_ENVELOPE_PCT
+        outside = [f"{name} {e:.1f} %" for name, e in zip(FAULTS, estimate) if e > high and name not in withheld]
+        if not statistic <= self.novelty_threshold:
+            worst = max(ratios, key=ratios.get)
+            verdict, reason = "unknown", (f"residual {statistic:.3g} (of the {worst.replace('_', ' ')}) above the "
+                                          f"threshold {self.novelty_threshold:.3g}: the window does not fit the model")
+        elif outside:
+            verdict, reason = "outside_envelope", f"estimate beyond the modelled {low:g}-{high:g} %: " + ", ".join(outside)
+        else:
+            verdict, reason = "diagnosed", ""
+        correlation = float(fit.covariance[0, 1] / np.sqrt(fit.covariance[0, 0] * fit.covariance[1, 1]))
+        return Diagnosis(verdict, reason, faults["clogging"], faults["gain_loss"], correlation=correlation,
+                         residual=statistic, residual_threshold=self.novelty_threshold, flow_gain_loss=flow,
+                         iterations=fit.iterations,
+                         supply_pressure_pa=float("nan") if supply_pressure_pa is None else float(supply_pressure_pa),
+                         **noise, details={"estimate_pct": estimate, "residual_ratios": ratios,
+                                           "total_damage": fit.total_damage, "fit": fit,
+                                           "information": information})
 
-__all__ = ["Diagnoser", "Diagnosis", "FaultEstimate", "ModelFileError", "VERDICTS", "WindowTraces",
+
+__all__ = ["Diagnoser", "Diagnosis", "FaultEstimate", "ModelFileError", "OperationalTraces", "VERDICTS",
+           "WINDOW_KINDS", "WindowTraces",
            "default_model_path", "resolve_model_path"]

@@ -219,7 +219,7 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
         """The unit's physics at this iterate: its feedback wire, and its spool transducer's
         low-pass integrated by the kernel (exact, where a filter of the samples is not)."""
         wire = float(theta[column["feedback_wire"]] - prior_mean["feedback_wire"]) if "feedback_wire" in column else 0.0
-        return _unit_at(unit_physics, wire, max(lag_of(theta), 0.0))
+        return unit_at(unit_physics, wire, max(lag_of(theta), 0.0))
 
     def lag_of(theta) -> float:
         return float(theta[column["spool_lag_s"]] if "spool_lag_s" in column else prior_mean["spool_lag_s"])
@@ -437,7 +437,7 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
 
 
 @functools.lru_cache(maxsize=256)
-def _unit_at(physics: EhaParameters, wire_log_factor: float, spool_lag_s: float) -> EhaParameters:
+def unit_at(physics: EhaParameters, wire_log_factor: float, spool_lag_s: float) -> EhaParameters:
     """The physics with the feedback wire off by a factor e^wire_log_factor and the spool
     transducer's Butterworth low-pass of that group delay (2 zeta / omega; 0: none)."""
     # the low-pass set directly: a lag of a microsecond is a bandwidth beyond any transducer's,

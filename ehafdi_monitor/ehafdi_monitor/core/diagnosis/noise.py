@@ -100,3 +100,16 @@ def jack_noise(jack_m, pre_step_samples: int, sample_period_s: float) -> float:
         return float("nan")
     variances = np.array([s * s if n else 0.0 for s, n in estimates])
     return float(np.sqrt(variances @ weights / weights.sum()))
+
+
+def sigma_of_moving(x) -> tuple[float, int]:
+    """White-noise sigma of samples whose true value moves smoothly (an actuator in operation):
+    its second differences are the noise alone, Var(d2x) = 6 sigma^2, where the motion's own
+    (its acceleration times the period squared) is far below it. NaN samples are skipped."""
+    d = np.diff(np.asarray(x, dtype=float), 2)
+    d = d[np.isfinite(d)]
+    if d.size < 2:
+        return float("nan"), 0
+    spread = _MAD_TO_SIGMA * float(np.median(np.abs(d - np.median(d))))
+    kept = d if spread == 0.0 else d[np.abs(d) <= OUTLIER_SIGMAS * spread]
+    return max(float(np.sqrt(np.mean(kept * kept) / 6.0)), RESOLUTION_FLOOR_M), int(kept.size)

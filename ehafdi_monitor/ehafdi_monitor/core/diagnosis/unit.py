@@ -59,6 +59,19 @@ class UnitModel:
     spool_noise_m: float = float("nan")
     notes: dict = field(default_factory=dict, compare=False)
     reading_error_m: float = 0.0         # the jack record against the loop's own reading (0: the same)
+    # The baseline as healthy operational windows refined it (the same parameters; None: not yet):
+    # what operational diagnoses use, while step windows keep the step baseline they were learned on.
+    operational_mean: np.ndarray | None = None
+    operational_covariance: np.ndarray | None = None
+    operational_windows: int = 0
+
+    def operational_view(self) -> "UnitModel":
+        """The unit as operational windows are diagnosed against it: the refined baseline where
+        operational windows refined it, else the step baseline."""
+        if self.operational_mean is None:
+            return self
+        return dataclasses.replace(self, mean=self.operational_mean, covariance=self.operational_covariance,
+                                   operational_mean=None, operational_covariance=None)
 
     def value(self, name: str) -> float:
         return float(self.mean[INDEX[name]])
@@ -83,21 +96,33 @@ class UnitModel:
                 "commissioned": self.commissioned, "since": self.since, "windows": self.windows,
                 "model_id": self.model_id, "jack_noise_m": _finite_or_none(self.jack_noise_m),
                 "spool_noise_m": _finite_or_none(self.spool_noise_m), "reading_error_m": float(self.reading_error_m),
-                "notes": dict(self.notes)}
+                "operational_mean": None if self.operational_mean is None else [float(v) for v in self.operational_mean],
+                "operational_covariance": None if self.operational_covariance is None else
+                [[float(v) for v in row] for row in self.operational_covariance],
+                "operational_windows": int(self.operational_windows), "notes": dict(self.notes)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "UnitModel":
         names = tuple(d["parameters"])
         if names != PARAMETERS:
             raise ValueError(f"a baseline over {names}, not {PARAMETERS}")
-        mean, covariance = np.asarray(d["mean"], dtype=float), np.asarray(d["covariance"], dtype=float)
-        if mean.shape != (len(PARAMETERS),) or covariance.shape != (len(PARAMETERS),) * 2 or not (
-                np.all(np.isfinite(mean)) and np.all(np.isfinite(covariance))):
-            raise ValueError("a baseline's mean and covariance must be finite, of the parameters' size")
+        mean, covariance = _gaussian(d["mean"], d["covariance"])
+        operational = (None, None) if d.get("operational_mean") is None else _gaussian(d["operational_mean"],
+                                                                                       d["operational_covariance"])
         return cls(str(d["serial"]), mean, covariance, bool(d["commissioned"]), str(d.get("since", "")),
                    int(d.get("windows", 0)), str(d.get("model_id", "")),
                    _nan_if_none(d.get("jack_noise_m")), _nan_if_none(d.get("spool_noise_m")), dict(d.get("notes", {})),
-                   reading_error_m=_reading_error(d.get("reading_error_m", 0.0)))
+                   reading_error_m=_reading_error(d.get("reading_error_m", 0.0)),
+                   operational_mean=operational[0], operational_covariance=operational[1],
+                   operational_windows=int(d.get("operational_windows", 0)))
+
+
+def _gaussian(mean, covariance) -> tuple[np.ndarray, np.ndarray]:
+    mean, covariance = np.asarray(mean, dtype=float), np.asarray(covariance, dtype=float)
+    if mean.shape != (len(PARAMETERS),) or covariance.shape != (len(PARAMETERS),) * 2 or not (
+            np.all(np.isfinite(mean)) and np.all(np.isfinite(covariance))):
+        raise ValueError("a baseline's mean and covariance must be finite, of the parameters' size")
+    return mean, covariance
 
 
 def bandwidth_hz(lag_s: float) -> float:

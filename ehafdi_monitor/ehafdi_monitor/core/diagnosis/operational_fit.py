@@ -1,0 +1,232 @@
+"""The fit of an operational window: the unit's model flying the window's own command, the loop
+closed on the recorded jack, fitted to the recorded spool for both damages.
+
+Nothing in the fit needs a step. The replay reproduces the spool's answer to the command and to
+the jack the loop read; clogging slows the pilot stage (its phase at the command's higher
+frequencies), gain loss scales the torque motor (the spool's amplitude while the current does not
+saturate, which it shares with the servo-amplifier gain and the feedback wire).
+
+The unit's other unknowns (feedback wire, amplifier gain, the transducers' lags) are held at what
+the monitor knows of them, and their uncertainty is carried into the damages' covariance through
+the model's sensitivity to each (one replay each): before commissioning that is the tolerance
+table, after it the baseline. The window's own part of the covariance is a heteroskedasticity-
+and autocorrelation-consistent (Newey-West) estimate from the residual, so that a jack record
+that is not the loop's own reading, whose answer the spool carries correlated over a few
+milliseconds, widens the interval instead of biasing it.
+
+Each fit also keeps its evidence about the unit: the normal equations of the residual at the
+baseline over the damages and the held unknowns. After commissioning, the first healthy
+operational windows add it to the baseline (core.diagnosis.commissioning), which then knows the
+combinations of its unknowns that operational windows see.
+
+The jack is the novelty test's second witness: the replayed jack integrates the model's flow, and
+what it leaves against the record, beyond an offset and a main-stage flow-gain change, is not this
+model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ehafdi_monitor.core.diagnosis.fit import RefinementError, unit_at
+from ehafdi_monitor.core.diagnosis.noise import RESOLUTION_FLOOR_M
+from ehafdi_monitor.core.diagnosis.replay import LAG_FLOOR_S, RESPONSE_S, replay_setup, sensor_lag
+from ehafdi_monitor.core.diagnosis.unit import INDEX, UnitModel, bandwidth_hz
+from ehafdi_physics import model
+from ehafdi_physics.faults import fault_laws
+from ehafdi_physics.parameters import EhaParameters, changed_parameters
+
+BURN_IN_S = 0.008            # the replay starts at rest; the pilot stage forgets that within this
+MAX_ITERATIONS = 5
+DIFFERENCE_STEP = 2e-4       # of each damage fraction
+REJACOBIAN_STEP = 2e-3       # a step this large: the Jacobian again where the iterate is now
+TOLERANCE = 1e-5             # damage fraction: the fit has converged below this step
+SIGMA_TOLERANCE = 0.05       # or below this share of the damage's own sigma
+# The unit's unknowns held at their prior, their finite-difference steps, and the prior sigma
+# below which one is taken as known (its replay would move nothing the fit can see). The jack
+# transducer's lag is not among them: it moves the replayed spool by a thousandth of a micrometre.
+HELD = ("feedback_wire", "amplifier_gain", "spool_lag_s", "intra_sample")
+HELD_STEPS = {"feedback_wire": 2e-4, "amplifier_gain": 2e-4, "spool_lag_s": 5e-6, "intra_sample": 0.01}
+HELD_FLOOR = {"feedback_wire": 1e-5, "amplifier_gain": 1e-5, "spool_lag_s": 2e-7, "intra_sample": 1e-4}
+
+
+@dataclass(frozen=True)
+class OperationalFit:
+    """The fit of one operational window."""
+
+    clogging: float                # damage since commissioning (since new before it), fractions
+    gain_loss: float
+    covariance: np.ndarray         # (2, 2): the window's, the unit's held unknowns and baseline included
+    data_covariance: np.ndarray    # (2, 2): the window's own part, as damage since commissioning
+    evidence: tuple                # (names, A'A, A'r) over the damages and held unknowns, A the model's
+                                   # sensitivities and r the residual at the unit's mean, per noise variance
+    total_damage: tuple            # the fault laws' fractions the model ran at
+    spool_residual_m: np.ndarray   # recorded spool minus the fitted model, after the burn-in
+    jack_residual_m: np.ndarray    # recorded jack minus the model's, its offset removed
+    flow_gain_change: float        # the main-stage flow gain's relative change the jack reads (+: more)
+    flow_gain_sigma: float
+    jack_flow_residual_m: np.ndarray   # the jack residual with that change fitted too
+    iterations: int
+    samples: int
+
+    @property
+    def sigma(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.covariance))
+
+
+def held_physics(unit_physics: EhaParameters, deviations: dict, spool_lag_s: float, jack_lag_s: float) -> EhaParameters:
+    """The unit's physics with its held unknowns moved: ln factors on the feedback wire and the
+    amplifier gain, and the transducers' lags."""
+    physics = unit_at(unit_physics, deviations.get("feedback_wire", 0.0), max(spool_lag_s, 0.0))
+    if deviations.get("amplifier_gain", 0.0):
+        physics = changed_parameters(physics, amplifier_gain_factor=math.exp(deviations["amplifier_gain"]))
+    return dataclasses.replace(physics, jack_sensor_bandwidth_hz=bandwidth_hz(jack_lag_s))
+
+
+def _replay(physics: EhaParameters, thetas: np.ndarray, command, feedback, intra: float, rate_hz: float,
+            spool_lag_s: float, law: str) -> tuple[np.ndarray, np.ndarray]:
+    """(model jack, spool reading) rows, one per damage row of thetas, in one kernel call."""
+    m = len(thetas)
+    constants, steps = replay_setup(physics, rate_hz)
+    gains = fault_laws(physics, thetas[:, 0], thetas[:, 1], law)
+    cmd = np.ascontiguousarray(np.broadcast_to(command, (m, command.size)))
+    fed = np.ascontiguousarray(np.broadcast_to(feedback, (m, feedback.size)))
+    jack, true_spool, reading = model.replay(model.initial_state(m, float(feedback[0])), gains, constants, cmd,
+                                             steps, fed, intra, readings=True)
+    if spool_lag_s <= LAG_FLOOR_S:      # none, or a lead: the first-order continuation
+        reading = sensor_lag(true_spool, spool_lag_s, 1.0 / rate_hz)
+    return jack, reading
+
+
+def newey_west(jacobian: np.ndarray, residual: np.ndarray, lags: int) -> np.ndarray:
+    """(J'J)^-1 S (J'J)^-1, S the Bartlett-weighted sum of the scores' autocovariances up to `lags`."""
+    inverse = np.linalg.inv(jacobian.T @ jacobian)
+    scores = jacobian * residual[:, None]
+    s = scores.T @ scores
+    for lag in range(1, lags + 1):
+        gamma = scores[:-lag].T @ scores[lag:]
+        s += (1.0 - lag / (lags + 1.0)) * (gamma + gamma.T)
+    n, p = jacobian.shape
+    return inverse @ s @ inverse * n / max(n - p, 1)
+
+
+def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, params: EhaParameters, unit: UnitModel,
+                    seed_total=(0.0, 0.0), spool_sigma_m: float, jack_sigma_m: float,
+                    law: str = "physical") -> OperationalFit:
+    """Fit both damages (since commissioning) to one operational window of finite samples.
+    seed_total: the fault laws' fractions to start from (what the monitor last knew of the unit).
+    Raises RefinementError when the window does not allow the fit."""
+    command, jack, spool = (np.ascontiguousarray(np.asarray(v, dtype=float)) for v in (command_m, jack_m, spool_m))
+    if not (command.shape == jack.shape == spool.shape and command.ndim == 1):
+        raise RefinementError("command, jack and spool records differ in length")
+    if not (np.all(np.isfinite(command)) and np.all(np.isfinite(jack)) and np.all(np.isfinite(spool))):
+        raise RefinementError("a sample of the window is lost: the replayed loop needs every reading")
+    rate_hz = 1.0 / float(sample_period_s)
+    burn_in = int(round(BURN_IN_S * rate_hz))
+    if command.size < burn_in + 50:
+        raise RefinementError(f"{command.size} samples: the fit needs {burn_in + 50}")
+    unit_physics = unit.physics(params)
+    # the loop's share of the jack's motion within a sample, as the baseline has it: not clipped to
+    # [0, 1] above, where the baseline's other unknowns were learned along with it
+    intra = float(np.clip(unit.value("intra_sample"), 0.0, 1.5))
+    spool_lag, jack_lag = unit.value("spool_lag_s"), unit.value("jack_lag_s")
+    physics = held_physics(unit_physics, {}, spool_lag, jack_lag)
+    measured = spool[burn_in:]
+    theta = np.clip(np.asarray(seed_total, dtype=float), -0.5, 0.9)
+    jacobian, inverse, base, iteration = None, None, None, 0
+    sigma_floor = max(spool_sigma_m, RESOLUTION_FLOOR_M)
+    for iteration in range(1, MAX_ITERATIONS + 1):
+        if jacobian is None:
+            rows = np.vstack([theta, theta + [DIFFERENCE_STEP, 0.0], theta + [0.0, DIFFERENCE_STEP]])
+            model_jack, reading = _replay(physics, rows, command, jack, intra, rate_hz, spool_lag, law)
+            base = reading[0, burn_in:]
+            jacobian = ((reading[1:, burn_in:] - base) / DIFFERENCE_STEP).T
+            inverse = np.linalg.inv(jacobian.T @ jacobian)
+        else:
+            model_jack, reading = _replay(physics, theta[None], command, jack, intra, rate_hz, spool_lag, law)
+            base = reading[0, burn_in:]
+        residual = measured - base
+        delta = inverse @ (jacobian.T @ residual)
+        sigma = sigma_floor * np.sqrt(np.diag(inverse))
+        theta_new = np.clip(theta + delta, -0.9, 0.95)   # a damage below the unit's own reads negative: unbiased
+        step = theta_new - theta
+        theta = theta_new
+        if np.all(np.abs(step) < np.maximum(TOLERANCE, SIGMA_TOLERANCE * sigma)):
+            break
+        if np.max(np.abs(step)) > REJACOBIAN_STEP:
+            jacobian = None
+    else:
+        raise RefinementError(f"the operational fit did not converge in {MAX_ITERATIONS} iterations")
+    # the last step is within the tolerance: the model there is the replay plus its linear move
+    spool_residual = residual - jacobian @ step
+    data_covariance = newey_west(jacobian, spool_residual, int(round(RESPONSE_S * rate_hz)))
+    white = sigma_floor ** 2 * inverse
+    if np.trace(data_covariance) < np.trace(white):
+        data_covariance = white           # never tighter than the spool's own white noise allows
+    # what each held unknown would move the estimate by, per unit of its deviation
+    held = [name for name in HELD if unit.sigma(name) > HELD_FLOOR[name]]
+    columns = []
+    for name in held:
+        h = HELD_STEPS[name]
+        lag = spool_lag + (h if name == "spool_lag_s" else 0.0)
+        moved = held_physics(unit_physics, {name: h} if name in ("feedback_wire", "amplifier_gain") else {}, lag,
+                             jack_lag)
+        share = intra + (h if name == "intra_sample" else 0.0)
+        _, moved_reading = _replay(moved, theta[None], command, jack, share, rate_hz, lag, law)
+        columns.append((moved_reading[0, burn_in:] - (base + jacobian @ step)) / h)
+    covariance_total, cross = data_covariance.copy(), np.zeros((2, 2))
+    base_index = [INDEX["clogging"], INDEX["gain_loss"]]
+    if held:
+        held_index = [INDEX[name] for name in held]
+        sensitivity = inverse @ (jacobian.T @ np.column_stack(columns))      # d estimate / d held unknown
+        covariance_total += sensitivity @ unit.covariance[np.ix_(held_index, held_index)] @ sensitivity.T
+        # the estimate's error is +S dn, the baseline's -(its truth's offset), which correlates with dn
+        cross = -sensitivity @ unit.covariance[np.ix_(held_index, base_index)]
+    since, covariance = _since_commissioning(theta, covariance_total, cross, unit)
+    scale = 1.0 / (1.0 - unit.mean[[INDEX["clogging"], INDEX["gain_loss"]]])
+    data_covariance = data_covariance * np.outer(scale, scale)
+    # the evidence at the unit's mean (no damage since commissioning), per the residual's variance
+    design = np.column_stack([jacobian, *columns]) if columns else jacobian
+    at_mean = spool_residual + jacobian @ (theta - unit.total_damage(0.0, 0.0))
+    variance = max(float(np.mean(spool_residual ** 2)), sigma_floor ** 2)
+    evidence = (("clogging", "gain_loss", *held), design.T @ design / variance, design.T @ at_mean / variance)
+    jack_residual, flow, flow_sigma, jack_flow = _jack_witness(jack, model_jack[0], burn_in, jack_lag, sample_period_s,
+                                                               jack_sigma_m)
+    return OperationalFit(float(since[0]), float(since[1]), covariance, data_covariance, evidence,
+                          (float(theta[0]), float(theta[1])), spool_residual, jack_residual, flow, flow_sigma,
+                          jack_flow, iteration, int(measured.size))
+
+
+def _since_commissioning(total: np.ndarray, covariance: np.ndarray, cross: np.ndarray, unit: UnitModel):
+    """The damages since commissioning, 1 - (1 - total) / (1 - at commissioning), and their
+    covariance with the baseline's (K0, G0), whose error correlates with the held unknowns'."""
+    base_index = [INDEX["clogging"], INDEX["gain_loss"]]
+    base = unit.mean[base_index]
+    base_cov = unit.covariance[np.ix_(base_index, base_index)]
+    since = 1.0 - (1.0 - total) / (1.0 - base)
+    jac = np.hstack([np.diag(1.0 / (1.0 - base)), np.diag(-(1.0 - total) / (1.0 - base) ** 2)])
+    joint = np.block([[covariance, cross], [cross.T, base_cov]])
+    return since, jac @ joint @ jac.T
+
+
+def _jack_witness(jack, model_jack, burn_in: int, jack_lag_s: float, period_s: float, jack_sigma_m: float):
+    """The jack record against the replay's (its offset free), and the main-stage flow-gain change
+    that best explains the rest: (residual, change, its sigma, residual with the change)."""
+    observed = jack[burn_in:]
+    modelled = sensor_lag(model_jack, jack_lag_s, period_s)[burn_in:]
+    residual = observed - modelled
+    offset_free = residual - residual.mean()
+    moved = modelled - modelled.mean()          # the jack's travel: what a flow-gain change scales
+    energy = float(moved @ moved)
+    if energy <= 0.0:
+        return offset_free, 0.0, math.inf, offset_free
+    change = float(moved @ offset_free) / energy
+    with_flow = offset_free - change * moved
+    # the jack integrates what the model's flow misses: its residual is correlated, so is the change's sigma
+    sigma = math.sqrt(max(float(newey_west(moved[:, None], with_flow, int(round(RESPONSE_S / period_s)))[0, 0]),
+                          max(jack_sigma_m, RESOLUTION_FLOOR_M) ** 2 / energy))
+    return offset_free, change, sigma, with_flow
