@@ -1,4 +1,5 @@
-# Health of one actuator after one step window. Published latched (transient_local, depth 1).
+# Health of one actuator after one window (a step test or ordinary operation). Published latched
+# (transient_local, depth 1).
 
 uint8 TOPOLOGY_NONE = 0       # no fault present
 uint8 TOPOLOGY_SINGLE = 1     # one fault present
@@ -8,8 +9,10 @@ uint8 VERDICT_DIAGNOSED = 0          # both faults estimated within the modelled
 uint8 VERDICT_UNKNOWN = 1            # the window does not fit the fault model: no named level
 uint8 VERDICT_OUTSIDE_ENVELOPE = 2   # beyond what the model covers; magnitudes are flagged
 uint8 VERDICT_INVALID = 3            # the window could not be diagnosed; see reason
+uint8 VERDICT_WITHHELD = 4           # an operational window told too little of either fault (not published)
 
 std_msgs/Header header                # header.stamp: time of the diagnosis
+uint8 window_kind                     # the StepFeatures.WINDOW_* of the window diagnosed
 uint8 verdict                         # one of VERDICT_*
 string reason                         # why the verdict is not DIAGNOSED; empty when it is
 string unit_serial                    # the unit diagnosed
@@ -22,7 +25,7 @@ FaultHealth clogging                  # first-stage filter clogging
 FaultHealth gain_loss                 # torque-motor gain loss
 bool flow_gain_loss_estimated         # the window did not fit the two faults, and did with this third
 FaultHealth flow_gain_loss            # main-stage flow-gain loss (silting, wear); no paper verdict
-uint8 topology                        # the paper's NN1 verdict, one of TOPOLOGY_*
+uint8 topology                        # the paper's NN1 verdict, one of TOPOLOGY_*; operational windows: of the levels told
 bool consistent                       # the paper's NN1-NN6 levels equal the published levels
 float64 residual                      # novelty statistic of this window (threshold below)
 float64 residual_threshold

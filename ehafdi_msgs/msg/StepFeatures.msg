@@ -1,9 +1,14 @@
-# The seven step-response features of one step window (Dalla Vedova et al. 2017, section V).
+# The seven step-response features of one step window (Dalla Vedova et al. 2017, section V), or a
+# window of ordinary operation (any command) for the in-flight diagnosis, with its samples.
 # One message per window, invalid windows included with their reason.
 
+uint8 WINDOW_STEP = 0                 # a step test: its features and its response
+uint8 WINDOW_OPERATIONAL = 1          # a stretch of ordinary operation: its command and samples; features NaN
+
 std_msgs/Header header                # header.stamp: time the window closed
-uint32 window_index                   # counts windows since the feature node started
-builtin_interfaces/Time window_start  # the step instant
+uint8 window_kind                     # one of WINDOW_*
+uint32 window_index                   # counts windows (of both kinds) since the feature node started
+builtin_interfaces/Time window_start  # the step instant (operational: the first sample)
 builtin_interfaces/Time window_end
 float64 step_from_m                   # commanded jack position before the step [m]
 float64 step_amplitude_m              # commanded change, signed [m]
@@ -31,6 +36,7 @@ float64 sample_period_s               # [s]
 uint32 pre_step_samples
 float64[] jack_m                      # measured jack position [m]
 float64[] spool_m                     # measured spool position [m]
+float64[] command_m                   # operational windows: the commanded position per sample [m]; empty for steps
 
 # Samples repaired before the features were measured (ehafdi_monitor core/repair.py): lost
 # (non-finite) samples filled on the line between their neighbours, spikes replaced the same way.

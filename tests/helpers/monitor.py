@@ -73,3 +73,22 @@ class Harness:
         self.executor.shutdown()
         self.monitor.destroy_node()
         self.tester.destroy_node()
+
+
+def operational_message(window, index):
+    """A StepFeatures message of an operational window (core.windows.operational), as the feature
+    node publishes it: stamped as if it had closed 50 ms ago."""
+    from builtin_interfaces.msg import Time
+
+    from ehafdi_msgs.msg import StepFeatures
+
+    msg = StepFeatures(window_kind=StepFeatures.WINDOW_OPERATIONAL, window_index=index, valid=window.valid,
+                       invalid_reason=window.reason, sample_period_s=window.sample_period_s)
+    end_ns = time.time_ns() - 50_000_000
+    start_ns = end_ns - int(round((window.command_m.size - 1) * window.sample_period_s * 1e9))
+    msg.window_start = Time(sec=start_ns // 10**9, nanosec=start_ns % 10**9)
+    msg.window_end = Time(sec=end_ns // 10**9, nanosec=end_ns % 10**9)
+    msg.normalised = np.full(7, np.nan)
+    if window.valid:
+        msg.command_m, msg.jack_m, msg.spool_m = (v.tolist() for v in (window.command_m, window.jack_m, window.spool_m))
+    return msg

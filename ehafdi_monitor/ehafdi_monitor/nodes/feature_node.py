@@ -1,7 +1,9 @@
-"""ROS 2 feature node: aligns the three sensor streams, cuts step windows, publishes their features.
+"""ROS 2 feature node: aligns the three sensor streams, cuts step windows, publishes their features,
+and, when asked, windows of ordinary operation for the in-flight diagnosis.
 
 Thin wrapper: alignment is core.alignment, windows (with their pre-step rest and the repair of lost
-samples and spikes) are core.windowing and core.repair, features are core.features, the nominal
+samples and spikes) are core.windowing and core.repair, operational windows core.windows
+.operational, features are core.features, the nominal
 features (normalisation) come from the model file's metadata. It keeps the raw sensor blocks of
 the last evidence_keep_s for the monitor's evidence files, and gives a span of them on
 ~/evidence_blocks.
@@ -42,6 +44,12 @@ from ehafdi_monitor.core.health.evidence import EvidenceRing, pack_blocks
 from ehafdi_monitor.core.health.status import RecentCounts, sensor_input_status
 from ehafdi_monitor.core.windows.alignment import feed_windower, node_aligner
 from ehafdi_monitor.core.windows.features import FEATURE_NAMES, N_FEATURES, normalise
+from ehafdi_monitor.core.windows.operational import (
+    OPERATIONAL_OVERLAP,
+    OperationalWindow,
+    check_operational,
+    node_operational_windower,
+)
 from ehafdi_monitor.core.windows.windowing import (
     END_STOP_MARGIN_M,
     MIN_STEP_M,
@@ -64,6 +72,11 @@ PARAMETERS = {  # the node's one table: name -> ParameterSpec (ehafdi_common.par
                                 read_only=True),
     "end_stop_margin_m": ParameterSpec(END_STOP_MARGIN_M, 0.0, 0.05, "m", "window invalid when the jack comes this "
                                        "close to an end stop", read_only=True),
+    "operational_window_s": ParameterSpec(0.0, 0.0, 6.0, "s", "windows of ordinary operation (any command) cut this "
+                                          "long for the in-flight diagnosis; 0: none, step windows only",
+                                          read_only=True),
+    "operational_overlap": ParameterSpec(OPERATIONAL_OVERLAP, 0.0, 0.9, "", "share of an operational window the next "
+                                         "one repeats", read_only=True),
     "input_timeout_s": ParameterSpec(1.0, 0.01, 3600.0, "s", "no sensor samples for this long: STALE"),
     "model_file": ParameterSpec("", description="model whose nominal features normalise the features; empty: the "
                                 "shipped model", read_only=True),
@@ -104,6 +117,15 @@ class FeatureNode(Node):
         window_s, pre_step_s = values["window_s"], values["pre_step_s"]
         self.windower = node_windower(window_s, pre_step_s, values["min_step_m"], values["end_stop_margin_m"])
         self.aligner = node_aligner(SENSOR_TOPICS, window_s, pre_step_s)
+        self.operational, self.operational_problem = None, ""
+        if values["operational_window_s"] > 0:
+            self.operational_problem = check_operational(values["operational_window_s"], values["operational_overlap"])
+            if self.operational_problem:
+                self.get_logger().error(f"no operational windows: {self.operational_problem}")
+            else:
+                self.operational = node_operational_windower(values["operational_window_s"],
+                                                             values["operational_overlap"], values["min_step_m"],
+                                                             values["end_stop_margin_m"])
         self.nominal, self.normalisation = self._load_nominal(resolve_model_path(values["model_file"]))
 
         self.actuator = actuator_name(self)
@@ -117,7 +139,9 @@ class FeatureNode(Node):
         self.create_service(EvidenceBlocks, "~/evidence_blocks", self._on_evidence_blocks)
 
         self._block_period_ns = 0
-        self.windows_published = 0
+        self.windows_published = 0         # of both kinds: the next window's index
+        self.operational_published = 0
+        self.operational_invalid = 0
         self.windows_valid = 0
         self.windows_invalid = 0
         self.windows_repaired = 0
@@ -191,6 +215,9 @@ class FeatureNode(Node):
             if events:
                 for window in feed_windower(events, self.windower):
                     self._publish(window)
+                if self.operational is not None:
+                    for window in feed_windower(events, self.operational):
+                        self._publish_operational(window)
         except Exception as error:  # survive anything on the inputs: count, log, go on
             self.callback_errors += 1
             self.get_logger().error(f"{stream} block {first_sample_index} not processed: "
@@ -199,7 +226,7 @@ class FeatureNode(Node):
 
     def _publish(self, window: Window) -> None:
         closed = self.get_clock().now()     # the window is complete now: latency counts from here
-        msg = StepFeatures(window_index=window.index % 2**32, step_from_m=window.step_from_m,
+        msg = StepFeatures(window_index=self.windows_published % 2**32, step_from_m=window.step_from_m,
                            step_amplitude_m=window.step_m, direction=window.direction,
                            sample_period_s=window.sample_period_s)
         msg.window_start = _time_msg(self.aligner.stamp_ns(window.start_time_s))
@@ -227,6 +254,27 @@ class FeatureNode(Node):
         msg.header.stamp = closed.to_msg()
         self.features_publisher.publish(msg)
         self._count(window, msg.valid, reason)
+
+    def _publish_operational(self, window: OperationalWindow) -> None:
+        closed = self.get_clock().now()
+        msg = StepFeatures(window_kind=StepFeatures.WINDOW_OPERATIONAL, window_index=self.windows_published % 2**32,
+                           sample_period_s=window.sample_period_s, valid=window.valid, invalid_reason=window.reason)
+        msg.window_start = _time_msg(self.aligner.stamp_ns(window.start_time_s))
+        msg.window_end = _time_msg(self.aligner.stamp_ns(window.end_time_s))
+        for name in FEATURE_NAMES:
+            setattr(msg, name, math.nan)
+        msg.normalised = NAN_FEATURES
+        if window.valid:
+            msg.command_m = _float64s(window.command_m)
+            msg.jack_m = _float64s(window.jack_m)
+            msg.spool_m = _float64s(window.spool_m)
+        msg.header.stamp = closed.to_msg()
+        self.features_publisher.publish(msg)
+        self.windows_published += 1
+        self.operational_published += 1
+        if not window.valid:
+            self.operational_invalid += 1
+            self.last_invalid_reason = window.reason
 
     def _count(self, window: Window, valid: bool, reason: str) -> None:
         self.windows_published += 1
@@ -262,12 +310,21 @@ class FeatureNode(Node):
                        "windows_repaired": self.windows_repaired, "windows_unrepairable": self.windows_unrepairable,
                        "samples_filled": self.samples_filled, "spikes_replaced": self.spikes_replaced,
                        "last_invalid_reason": self.last_invalid_reason,
+                       "operational_windows": (f"{self.operational.window_s:g} s, overlap {self.operational.overlap:g}"
+                                               if self.operational is not None else
+                                               f"none: {self.operational_problem}" if self.operational_problem
+                                               else "none"),
+                       "operational_published": self.operational_published,
+                       "operational_invalid": self.operational_invalid,
+                       "operational_skipped_steps": self.operational.skipped_steps if self.operational else 0,
                        "sample_period_s": aligner.period, "normalisation": self.normalisation,
                        "buffered_blocks": sum(aligner.buffered_blocks().values()),
                        "buffered_samples": aligner.buffered_samples, "held_blocks": aligner.held_blocks,
                        "max_buffered_samples": aligner.max_buffered_samples,
                        "max_block_samples": aligner.max_block_samples})
         unusable = "" if self.nominal is not None else f"normalised features are NaN: model {self.normalisation}"
+        if self.operational_problem:
+            unusable = "; ".join(filter(None, (unusable, f"no operational windows: {self.operational_problem}")))
         report = sensor_input_status(now_s=now, started_s=self._started_monotonic,
                                      last_block_s=self._last_block_monotonic,
                                      input_timeout_s=self.input_timeout_s,

@@ -8,13 +8,14 @@ import numpy as np
 from builtin_interfaces.msg import Time
 
 from ehafdi_monitor.core.cascade.cascade import TOPOLOGIES
-from ehafdi_monitor.core.diagnosis.diagnoser import VERDICTS, WindowTraces
+from ehafdi_monitor.core.diagnosis.diagnoser import VERDICTS, WINDOW_KINDS, OperationalTraces, WindowTraces
 from ehafdi_monitor.core.health.monitoring import Assessment, WindowInput
 from ehafdi_monitor.core.health.status import utc_text
 from ehafdi_monitor.core.windows.features import FEATURE_NAMES
 from ehafdi_msgs.msg import FaultHealth, FaultPrognosis, Health, Prognosis, StepFeatures, ThresholdTime
 
 VERDICT_CODES = {name: getattr(Health, f"VERDICT_{name.upper()}") for name in VERDICTS}
+KIND_CODES = {name: getattr(StepFeatures, f"WINDOW_{name.upper()}") for name in WINDOW_KINDS}
 
 
 def stamp_s(stamp) -> float:
@@ -22,28 +23,38 @@ def stamp_s(stamp) -> float:
 
 
 def window_input(msg: StepFeatures) -> WindowInput:
+    start, end = stamp_s(msg.window_start), stamp_s(msg.window_end)
+    if msg.window_kind == StepFeatures.WINDOW_OPERATIONAL:
+        empty = WindowTraces(np.zeros(0), np.zeros(0), 0, float(msg.sample_period_s), 0.0, 0.0)
+        operational = OperationalTraces(np.asarray(msg.command_m, dtype=float), np.asarray(msg.jack_m, dtype=float),
+                                        np.asarray(msg.spool_m, dtype=float), float(msg.sample_period_s))
+        return WindowInput(int(msg.window_index), bool(msg.valid), msg.invalid_reason,
+                           np.full(len(FEATURE_NAMES), np.nan), empty, start, end, "operational",
+                           operational if msg.valid else None)
+    if msg.window_kind != StepFeatures.WINDOW_STEP:
+        raise ValueError(f"window kind {msg.window_kind} is none of StepFeatures.WINDOW_*")
     traces = WindowTraces(np.asarray(msg.jack_m, dtype=float), np.asarray(msg.spool_m, dtype=float),
                           int(msg.pre_step_samples), float(msg.sample_period_s), float(msg.step_from_m),
                           float(msg.step_amplitude_m), np.asarray(msg.jack_repaired, dtype=np.int64),
                           np.asarray(msg.spool_repaired, dtype=np.int64))
     raw = np.array([getattr(msg, name) for name in FEATURE_NAMES], dtype=float)
-    return WindowInput(int(msg.window_index), bool(msg.valid), msg.invalid_reason, raw, traces,
-                       stamp_s(msg.window_start), stamp_s(msg.window_end))
+    return WindowInput(int(msg.window_index), bool(msg.valid), msg.invalid_reason, raw, traces, start, end)
 
 
-def _fault(fault, named: bool, confirmed_level: int = 0) -> FaultHealth:
-    if fault is None:          # not estimated
+def _fault(fault, named: bool, confirmed_level: int = 0, withheld: str = "", bound_pct: float = math.nan) -> FaultHealth:
+    if fault is None:          # not estimated, or withheld by an operational window
         return FaultHealth(level=FaultHealth.LEVEL_UNKNOWN, confirmed_level=confirmed_level, magnitude_pct=math.nan,
                            sigma_pct=math.nan,
                            ci95_low_pct=math.nan, ci95_high_pct=math.nan, level_probability=[math.nan] * 4,
-                           paper_level=FaultHealth.LEVEL_UNKNOWN, paper_magnitude_pct=math.nan)
+                           paper_level=FaultHealth.LEVEL_UNKNOWN, paper_magnitude_pct=math.nan,
+                           withheld_reason=withheld, bound_sigma_pct=float(bound_pct))
     # a level between two (not probable enough before commissioning) is not named either
     return FaultHealth(level=fault.level if named and fault.named else FaultHealth.LEVEL_UNKNOWN,
                        confirmed_level=confirmed_level, magnitude_pct=fault.magnitude_pct, sigma_pct=fault.sigma_pct,
                        ci95_low_pct=fault.ci95_low_pct, ci95_high_pct=fault.ci95_high_pct,
                        level_probability=list(fault.level_probabilities),
                        paper_level=fault.paper_level if fault.paper_level >= 0 else FaultHealth.LEVEL_UNKNOWN,
-                       paper_magnitude_pct=fault.paper_magnitude_pct)
+                       paper_magnitude_pct=fault.paper_magnitude_pct, bound_sigma_pct=float(bound_pct))
 
 
 def time_message(seconds: float) -> Time:
@@ -62,9 +73,13 @@ def health_message(a: Assessment, model_id: str, msg: StepFeatures) -> Health:
         unit_serial=unit.serial, commissioned=unit.commissioned, commissioned_since=time_message(unit.since_s),
         commissioning_windows_done=unit.windows_done, commissioning_windows_needed=unit.windows_needed)
     confirmed = a.confirmed
-    return Health(**unit_fields, verdict=VERDICT_CODES[d.verdict], reason=d.reason,
-                  clogging=_fault(d.clogging, d.named, confirmed.get("clogging", 0)),
-                  gain_loss=_fault(d.gain_loss, d.named, confirmed.get("gain_loss", 0)),
+    bounds = d.bound_sigma_pct
+    return Health(**unit_fields, window_kind=KIND_CODES[d.window_kind], verdict=VERDICT_CODES[d.verdict],
+                  reason=d.reason,
+                  clogging=_fault(d.clogging, d.named, confirmed.get("clogging", 0), d.withheld.get("clogging", ""),
+                                  bounds.get("clogging", math.nan)),
+                  gain_loss=_fault(d.gain_loss, d.named, confirmed.get("gain_loss", 0), d.withheld.get("gain_loss", ""),
+                                   bounds.get("gain_loss", math.nan)),
                   flow_gain_loss_estimated=d.flow_gain_loss is not None,
                   flow_gain_loss=_fault(d.flow_gain_loss, d.named, confirmed.get("flow_gain_loss", 0)), topology=TOPOLOGIES.index(d.topology),
                   consistent=d.consistent, residual=float(d.residual), residual_threshold=float(d.residual_threshold),

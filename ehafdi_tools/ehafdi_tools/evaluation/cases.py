@@ -184,6 +184,10 @@ def _diagnosis_columns(d) -> dict:
            "residual": d.residual, "invalid_reason": "" if d.verdict in ("diagnosed", "unknown") else d.reason,
            "commissioned": int(d.commissioned)}
     for name, fault in d.faults.items():
+        if fault is None:          # an operational window withheld it: no level, no magnitude
+            out.update({f"{name}_{c}": "" for c in ("level", "est_pct", "sigma_pct", "ci95_low_pct", "ci95_high_pct",
+                                                       "paper_level", "p0", "p1", "p2", "p3")})
+            continue
         out[f"{name}_level"] = fault.level if named and fault.named else ""   # '' where no level is named
         out[f"{name}_est_pct"] = fault.magnitude_pct
         out.update({f"{name}_sigma_pct": fault.sigma_pct, f"{name}_ci95_low_pct": fault.ci95_low_pct,

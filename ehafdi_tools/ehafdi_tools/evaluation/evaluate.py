@@ -8,9 +8,18 @@ import json
 import sys
 import time
 
-from ehafdi_common.cli import ArgumentParser, fail, finite_float, non_negative_int, positive_float, positive_int
+from ehafdi_common.cli import (
+    ArgumentParser,
+    fail,
+    finite_float,
+    in_range,
+    non_negative_int,
+    positive_float,
+    positive_int,
+)
 from ehafdi_monitor.core.diagnosis.commissioning import COMMISSION_WINDOWS
 from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser, ModelFileError
+from ehafdi_monitor.core.windows.operational import OPERATIONAL_OVERLAP, OPERATIONAL_WINDOW_S, check_operational
 from ehafdi_tools.evaluation.cases import (
     CASE_COLUMNS,
     evaluate,
@@ -75,6 +84,15 @@ def main(argv=None) -> int:
     parser.add_argument("--commission-from", metavar="HEALTHY_FILE",
                         help="with --recording: commission the unit on the healthy windows of this recording first "
                              "(its first --commission N diagnosable ones, 20 by default), as ~/commission does")
+    parser.add_argument("--operational-window-s", type=in_range(0.0, 6.0, unit="s"), default=OPERATIONAL_WINDOW_S,
+                        metavar="S",
+                        help="with --recording: also cut windows of ordinary operation this long (any command; a "
+                             "window holding a step test is left to the step windows), as the feature node's "
+                             f"operational_window_s; 0: step windows only (default {OPERATIONAL_WINDOW_S:g})")
+    parser.add_argument("--operational-overlap", type=in_range(0.0, 0.9), default=OPERATIONAL_OVERLAP,
+                        metavar="F",
+                        help="with --recording: the share of an operational window the next one repeats "
+                             f"(0-0.9, default {OPERATIONAL_OVERLAP:g})")
     parser.add_argument("--supply-pressure-mpa", type=positive_float, metavar="P",
                         help="with --recording: the supply pressure the monitor reads where the recording holds "
                              "no reading (by default none: the nominal is assumed, not measured)")
@@ -85,6 +103,10 @@ def main(argv=None) -> int:
                      "--robustness or --prognostics")
     if args.recording and not args.out:
         parser.error("--recording needs --out RESULTS.csv")
+    if args.recording and args.operational_window_s > 0:
+        problem = check_operational(args.operational_window_s, args.operational_overlap)
+        if problem:
+            parser.error(f"--operational-window-s/--operational-overlap: {problem}")
     if (args.namespace is not None or args.commission_from or args.supply_pressure_mpa is not None) \
             and not args.recording:
         parser.error("--namespace, --commission-from and --supply-pressure-mpa go with --recording")
@@ -165,13 +187,15 @@ def diagnose_recording(prog: str, args) -> int:
         return fail(prog, str(error))
     except OSError as error:
         return fail(prog, f"--out {args.out}: cannot write: {error.strerror or error}")
-    rows = diagnosed = 0
+    rows = diagnosed = operational = 0
     try:
         with out:
             monitor, unit = recording_monitor(recording, diagnoser, commission_from=healthy,
                                               commission_windows=args.commission or COMMISSION_WINDOWS,
                                               pressure_pa=None if args.supply_pressure_mpa is None
-                                              else args.supply_pressure_mpa * 1e6, progress=True)
+                                              else args.supply_pressure_mpa * 1e6, progress=True,
+                                              operational_window_s=args.operational_window_s,
+                                              operational_overlap=args.operational_overlap)
             writer = csv.DictWriter(out, RECORDING_COLUMNS)
             writer.writeheader()
             for row in monitor.rows(recording, progress=True):
@@ -179,11 +203,13 @@ def diagnose_recording(prog: str, args) -> int:
                                  for k, v in row.items()})
                 rows += 1
                 diagnosed += row["verdict"] == "diagnosed"
+                operational += row["window_kind"] == "operational"
     except RecordingError as error:
         return fail(prog, str(error))
     except OSError as error:
         return fail(prog, f"--out {args.out}: cannot write: {error.strerror or error}")
-    print(f"{prog}: wrote {rows} windows of {recording.path} ({diagnosed} diagnosed; {unit}) to {args.out} in "
+    print(f"{prog}: wrote {rows} windows of {recording.path} ({operational} operational, {diagnosed} diagnosed; "
+          f"{unit}) to {args.out} in "
           f"{time.perf_counter() - started:.1f} s", file=sys.stderr)
     return 0
 

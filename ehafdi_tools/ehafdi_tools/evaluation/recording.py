@@ -1,5 +1,5 @@
-"""A recording through the feature and monitor nodes' work: one result row per step window
-(ehafdi-eval --recording).
+"""A recording through the feature and monitor nodes' work: one result row per window, step
+windows and windows of ordinary operation (ehafdi-eval --recording).
 
 The recording's samples go through the feature node's windower (windows.alignment.feed_windower,
 windows.windowing.window_features) and each window through the monitor's ActuatorMonitor, whose
@@ -7,6 +7,11 @@ Diagnoser and unit state (core.health.units) are those of the monitor node: the 
 node set would have published. The unit is diagnosed against its tolerance prior, or against a
 baseline: one commissioned on the healthy windows of another recording first (commission_from,
 as ~/commission does on the node), or the one an evidence file of the monitor carries.
+
+Operational windows are cut as the feature node cuts them with operational_window_s set (a window
+holding a step test is left to the step windows); a fault a window tells too little of has an
+empty level and magnitude, and every operational row its faults' bound sigma. An operational
+window that tells too little of either fault is a row of verdict 'withheld'.
 
 A window whose rest before the step lies partly before the recording began was not seen so by
 the monitor (it had the samples before): it is reported invalid, not diagnosed from a shorter rest.
@@ -21,13 +26,14 @@ from typing import Iterator, NamedTuple
 
 from tqdm import tqdm
 
-from ehafdi_monitor.core.diagnosis.commissioning import COMMISSION_WINDOWS
+from ehafdi_monitor.core.diagnosis.commissioning import COMMISSION_WINDOWS, OPERATIONAL_PASSES
 from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser
 from ehafdi_monitor.core.diagnosis.unit import UnitModel
 from ehafdi_monitor.core.health.monitoring import ActuatorMonitor, WindowInput
 from ehafdi_monitor.core.health.units import UnitState
 from ehafdi_monitor.core.prognosis.tracker import HealthTracker
 from ehafdi_monitor.core.windows.alignment import feed_windower
+from ehafdi_monitor.core.windows.operational import OPERATIONAL_OVERLAP, OPERATIONAL_WINDOW_S, node_operational_windower
 from ehafdi_monitor.core.windows.windowing import node_windower, window_features
 from ehafdi_tools.evaluation.cases import (
     CASE_COLUMNS,
@@ -37,15 +43,16 @@ from ehafdi_tools.evaluation.cases import (
     _diagnosis_columns,
     _invalid,
 )
-from ehafdi_tools.recordings import PressureReading, Recording, RecordingError, evidence_baseline
+from ehafdi_tools.recordings import PressureReading, Recording, RecordingError, evidence_baseline, open_recording
 
-RECORDING_COLUMNS = ("t_s",) + RESULT_COLUMNS[len(CASE_COLUMNS):]
+BOUND_COLUMNS = ("clogging_bound_sigma_pct", "gain_loss_bound_sigma_pct")
+RECORDING_COLUMNS = ("t_s",) + RESULT_COLUMNS[len(CASE_COLUMNS):] + ("window_kind",) + BOUND_COLUMNS
 CUT_BY_START = "the recording begins within the rest before this step: the monitor saw more of it"
 ENDED = "the recording ends before this window closed"
 
 
 class DiagnosedWindow(NamedTuple):
-    window: object                 # windowing.Window
+    window: object                 # windowing.Window, or operational.OperationalWindow
     row: dict                      # in RECORDING_COLUMNS
     assessment: object             # core.health.monitoring.Assessment; None when the window was refused
     start_ns: int                  # the step instant on the recording's clock
@@ -55,10 +62,14 @@ class RecordingMonitor:
     """An ActuatorMonitor for one unit over recordings: in memory, no prognosis, every window
     current at its own end, a pressure reading holding until the next."""
 
-    def __init__(self, diagnoser: Diagnoser, serial: str = "recording", pressure_pa: float | None = None):
+    def __init__(self, diagnoser: Diagnoser, serial: str = "recording", pressure_pa: float | None = None,
+                 operational_window_s: float = OPERATIONAL_WINDOW_S, operational_overlap: float = OPERATIONAL_OVERLAP):
         self.monitor = ActuatorMonitor(diagnoser, HealthTracker(), stale_timeout_s=math.inf,
                                        supply_pressure_timeout_s=math.inf, auto_commission=False,
                                        unit_serial=serial)
+        self.operational = (operational_window_s, operational_overlap)   # window_s 0: step windows only
+        # a recording diagnosed is not the unit's first operation after commissioning: it refines nothing
+        self.monitor.learn_from_operation = False
         self.pressure_pa = pressure_pa       # a reading for recordings that hold none
         self._before = None                  # (the unit before its baseline, baseline time in ns)
 
@@ -83,8 +94,9 @@ class RecordingMonitor:
             yield diagnosed.row
 
     def windows(self, recording: Recording, progress: bool = False, desc: str = "diagnosing") -> Iterator:
-        """Each step window of the recording as it completes: a DiagnosedWindow."""
+        """Each window of the recording as it completes: a DiagnosedWindow."""
         windower = node_windower()
+        operation = node_operational_windower(*self.operational) if self.operational[0] > 0 else None
         start_s = None
         monitor = self.monitor
         if self.pressure_pa is not None and not recording.has_pressure:
@@ -103,6 +115,9 @@ class RecordingMonitor:
                     start_s = event.t0_s
                 for window in feed_windower((event,), windower):
                     yield self._assess(recording, window, start_s, windower.pre_step_capacity)
+                if operation is not None:
+                    for window in feed_windower((event,), operation):
+                        yield self._assess_operational(recording, window)
                 bar.update(recording.progress() - bar.n)
             for window in windower.flush(ENDED):
                 yield self._assess(recording, window, start_s, windower.pre_step_capacity)
@@ -116,7 +131,7 @@ class RecordingMonitor:
                 and window.start_time_s - start_s < window.sample_period_s * (rest_samples + 0.5)):
             reason = CUT_BY_START
         t_s = recording.time_ns(window.start_time_s) * 1e-9
-        row = {"t_s": t_s}
+        row = {"t_s": t_s, "window_kind": "step", **dict.fromkeys(BOUND_COLUMNS, "")}
         baseline = self.monitor.unit
         if self._before is not None and recording.time_ns(window.end_time_s) <= self._before[1]:
             self.monitor.unit = self._before[0]
@@ -135,30 +150,63 @@ class RecordingMonitor:
         row.update(_diagnosis_columns(assessment.diagnosis), diagnose_ms=elapsed_ms)
         return DiagnosedWindow(window, row, assessment, recording.time_ns(window.start_time_s))
 
+    def _assess_operational(self, recording: Recording, window) -> "DiagnosedWindow":
+        row = {"t_s": recording.time_ns(window.start_time_s) * 1e-9, "window_kind": "operational"}
+        started = time.perf_counter()
+        assessment = self.monitor.receive(WindowInput.of_operational(window, window.start_time_s, window.end_time_s),
+                                          window.end_time_s, window.end_time_s, track=False)
+        elapsed_ms = (time.perf_counter() - started) * 1e3
+        start_ns = recording.time_ns(window.start_time_s)
+        verdict, reason = self.monitor.refusal
+        if assessment is None:
+            _invalid(row, reason)
+            if verdict == "withheld":
+                row.update(verdict="withheld", topology="", diagnose_ms=elapsed_ms,
+                           **{f"{f}_bound_sigma_pct": b for f, b in self.monitor.last_bounds.items()})
+            return DiagnosedWindow(window, row, None, start_ns)
+        d = assessment.diagnosis
+        row.update(dict.fromkeys(FEATURE_COLUMNS, ""))
+        row.update(_diagnosis_columns(d), diagnose_ms=elapsed_ms,
+                   **{f"{f}_bound_sigma_pct": b for f, b in d.bound_sigma_pct.items()})
+        return DiagnosedWindow(window, row, assessment, start_ns)
+
     def commission(self, recording: Recording, windows: int = COMMISSION_WINDOWS, progress: bool = False) -> str:
         """Commission the unit on the healthy windows of a recording, as ~/commission does on the
         node: its first `windows` diagnosable ones. What it gave, in a line; RecordingError when no
         baseline came of it."""
         monitor = self.monitor
         monitor.commission_windows = windows
+        monitor.learn_from_operation = True
         monitor.request_commissioning()
-        for _ in self.rows(recording, progress, desc="commissioning"):
-            if not monitor.unit.commissioning:
+        for attempt in range(OPERATIONAL_PASSES + 1):
+            # on step windows; then its healthy operational windows, if it has them, refine the baseline,
+            # in passes of `windows` each: the recording read again where one pass used it up
+            if attempt:
+                recording = open_recording(recording.path, recording.namespace or None)
+            for _ in self.rows(recording, progress, desc="commissioning"):
+                if not monitor.unit.commissioning and (self.operational[0] <= 0 or not monitor.unit.learning_operation):
+                    break
+            if (not monitor.unit.learning_operation or not monitor.unit.operational or self.operational[0] <= 0
+                    or monitor.unit.commissioning):
                 break
+        monitor.learn_from_operation = False     # the recordings diagnosed next are not its first operation
         unit = monitor.unit
         if unit.commissioned and not unit.commissioning:
-            return f"unit commissioned on {unit.baseline.windows} windows of {recording.path}"
+            refined = (f", refined by {unit.baseline.operational_windows} operational windows"
+                       if unit.baseline.operational_mean is not None else "")
+            return f"unit commissioned on {unit.baseline.windows} windows of {recording.path}{refined}"
         why = unit.refused or f"only {unit.done} of the {windows} diagnosable windows it needs"
         raise RecordingError(f"{recording.path}: the unit could not be commissioned on it: {why}")
 
 
 def recording_monitor(recording: Recording, diagnoser: Diagnoser, *, commission_from: Recording | None = None,
                       commission_windows: int = COMMISSION_WINDOWS, pressure_pa: float | None = None,
-                      progress: bool = False) -> tuple[RecordingMonitor, str]:
+                      progress: bool = False, operational_window_s: float = OPERATIONAL_WINDOW_S,
+                      operational_overlap: float = OPERATIONAL_OVERLAP) -> tuple[RecordingMonitor, str]:
     """The monitor a recording is diagnosed by, and a line on its unit: commissioned on the
     healthy recording; else with the baseline of an evidence file; else against its tolerances."""
     serial = recording.metadata.get("unit_serial") or "recording"
-    rm = RecordingMonitor(diagnoser, serial, pressure_pa)
+    rm = RecordingMonitor(diagnoser, serial, pressure_pa, operational_window_s, operational_overlap)
     if commission_from is not None:
         return rm, rm.commission(commission_from, commission_windows, progress)
     baseline = evidence_baseline(recording.metadata)

@@ -190,24 +190,32 @@ def commission(windows: Sequence[WindowEstimate], prior: UnitModel, serial: str,
 
 
 MIN_OPERATIONAL_WINDOWS = 5   # healthy operational windows the baseline needs to learn from them
+OPERATIONAL_PASSES = 2        # the refinement's Gauss-Newton passes: the second about the first's result
 
 
-def operational_baseline(unit: UnitModel, diagnoses: Sequence) -> UnitModel:
-    """The commissioned unit with what its healthy operational windows say of it: their evidence
-    over its damages at commissioning and its held unknowns, a Gauss-Newton step of the step
-    baseline's posterior about the point the windows were diagnosed against (the unit's
-    operational view). Step windows keep the step baseline."""
+def operational_evidence(diagnosis) -> tuple | None:
+    """What a healthy operational window says of the unit (its fit's evidence), or None for a
+    window that was not an operational diagnosis."""
+    if diagnosis is None or diagnosis.verdict != "diagnosed" or diagnosis.window_kind != "operational":
+        return None
+    fit = diagnosis.details.get("fit")
+    return None if fit is None else fit.evidence
+
+
+def operational_baseline(unit: UnitModel, evidence: Sequence) -> UnitModel:
+    """The commissioned unit with what its healthy operational windows say of it (their
+    operational_evidence): over its damages at commissioning and its held unknowns, a
+    Gauss-Newton step of the step baseline's posterior about the point the windows were
+    diagnosed against (the unit's operational view). Step windows keep the step baseline."""
     if not unit.commissioned:
         raise CommissioningError("operational windows refine a commissioned baseline only")
-    fits = [d.details["fit"] for d in diagnoses
-            if d.verdict == "diagnosed" and d.window_kind == "operational" and "fit" in d.details]
-    if len(fits) < MIN_OPERATIONAL_WINDOWS:
-        raise CommissioningError(f"{len(fits)} healthy operational windows: the baseline learns from "
+    evidence = [e for e in evidence if e is not None]
+    if len(evidence) < MIN_OPERATIONAL_WINDOWS:
+        raise CommissioningError(f"{len(evidence)} healthy operational windows: the baseline learns from "
                                  f"{MIN_OPERATIONAL_WINDOWS} or more")
     size = len(PARAMETERS)
     information, score = np.zeros((size, size)), np.zeros(size)
-    for fit in fits:
-        names, normal, projected = fit.evidence
+    for names, normal, projected in evidence:
         index = [INDEX[name] for name in names]
         information[np.ix_(index, index)] += normal
         score[index] += projected
@@ -216,4 +224,5 @@ def operational_baseline(unit: UnitModel, diagnoses: Sequence) -> UnitModel:
     posterior = 0.5 * (posterior + posterior.T)
     mean = unit.mean + posterior @ (score + information @ (at - unit.mean))
     return dataclasses.replace(unit, operational_mean=mean, operational_covariance=posterior,
-                               operational_windows=len(fits))
+                               operational_windows=unit.operational_windows + len(evidence),
+                               operational_passes=unit.operational_passes + 1)

@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ehafdi_monitor.core.cascade.cascade import FAULTS, Cascade, CascadeVerdict
+from ehafdi_monitor.core.cascade.cascade import FAULTS, TOPOLOGIES, Cascade, CascadeVerdict
 from ehafdi_monitor.core.cascade.model_file import ModelFileError, load_model
 from ehafdi_monitor.core.cascade.pipeline import pipeline_fingerprint
 from ehafdi_monitor.core.diagnosis.fit import RefinementConfig, RefinementError, refine
@@ -413,11 +413,17 @@ class Diagnoser:
         else:
             verdict, reason = "diagnosed", ""
         correlation = float(fit.covariance[0, 1] / np.sqrt(fit.covariance[0, 0] * fit.covariance[1, 1]))
-        return Diagnosis(verdict, reason, faults["clogging"], faults["gain_loss"], correlation=correlation,
+        # no cascade runs on a window of any command: the topology is that of the levels told
+        present = sum(1 for f in faults.values() if f is not None and f.level > 0)
+        return Diagnosis(verdict, reason, faults["clogging"], faults["gain_loss"], TOPOLOGIES[min(present, 2)],
+                         correlation=correlation,
                          residual=statistic, residual_threshold=self.novelty_threshold, flow_gain_loss=flow,
                          iterations=fit.iterations,
                          supply_pressure_pa=float("nan") if supply_pressure_pa is None else float(supply_pressure_pa),
+                         # a withheld fault's estimate names no level, but its information adds up in the trend
                          **noise, details={"estimate_pct": estimate, "residual_ratios": ratios,
+                                           "withheld_estimates": {name: (float(estimate[k]), float(sigma[k]))
+                                                                  for k, name in enumerate(FAULTS) if name in withheld},
                                            "total_damage": fit.total_damage, "fit": fit,
                                            "information": information})
 

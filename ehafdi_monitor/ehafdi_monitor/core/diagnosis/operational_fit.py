@@ -46,12 +46,11 @@ DIFFERENCE_STEP = 2e-4       # of each damage fraction
 REJACOBIAN_STEP = 2e-3       # a step this large: the Jacobian again where the iterate is now
 TOLERANCE = 1e-5             # damage fraction: the fit has converged below this step
 SIGMA_TOLERANCE = 0.05       # or below this share of the damage's own sigma
-# The unit's unknowns held at their prior, their finite-difference steps, and the prior sigma
-# below which one is taken as known (its replay would move nothing the fit can see). The jack
-# transducer's lag is not among them: it moves the replayed spool by a thousandth of a micrometre.
+# The unit's unknowns held at what the monitor knows of them, and their finite-difference steps.
+# The jack transducer's lag is not among them: it moves the replayed spool by a thousandth of a
+# micrometre.
 HELD = ("feedback_wire", "amplifier_gain", "spool_lag_s", "intra_sample")
 HELD_STEPS = {"feedback_wire": 2e-4, "amplifier_gain": 2e-4, "spool_lag_s": 5e-6, "intra_sample": 0.01}
-HELD_FLOOR = {"feedback_wire": 1e-5, "amplifier_gain": 1e-5, "spool_lag_s": 2e-7, "intra_sample": 1e-4}
 
 
 @dataclass(frozen=True)
@@ -168,7 +167,9 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
     if np.trace(data_covariance) < np.trace(white):
         data_covariance = white           # never tighter than the spool's own white noise allows
     # what each held unknown would move the estimate by, per unit of its deviation
-    held = [name for name in HELD if unit.sigma(name) > HELD_FLOOR[name]]
+    # every held unknown's column, however well the unit knows it: the evidence a healthy window
+    # gives the baseline's refinement is over all of them (the step baseline is its prior)
+    held = list(HELD)
     columns = []
     for name in held:
         h = HELD_STEPS[name]

@@ -64,6 +64,7 @@ class UnitModel:
     operational_mean: np.ndarray | None = None
     operational_covariance: np.ndarray | None = None
     operational_windows: int = 0
+    operational_passes: int = 0          # Gauss-Newton passes of that refinement, each on windows of its own
 
     def operational_view(self) -> "UnitModel":
         """The unit as operational windows are diagnosed against it: the refined baseline where
@@ -71,7 +72,7 @@ class UnitModel:
         if self.operational_mean is None:
             return self
         return dataclasses.replace(self, mean=self.operational_mean, covariance=self.operational_covariance,
-                                   operational_mean=None, operational_covariance=None)
+                                   operational_mean=None, operational_covariance=None, operational_passes=0)
 
     def value(self, name: str) -> float:
         return float(self.mean[INDEX[name]])
@@ -99,7 +100,8 @@ class UnitModel:
                 "operational_mean": None if self.operational_mean is None else [float(v) for v in self.operational_mean],
                 "operational_covariance": None if self.operational_covariance is None else
                 [[float(v) for v in row] for row in self.operational_covariance],
-                "operational_windows": int(self.operational_windows), "notes": dict(self.notes)}
+                "operational_windows": int(self.operational_windows),
+                "operational_passes": int(self.operational_passes), "notes": dict(self.notes)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "UnitModel":
@@ -114,7 +116,8 @@ class UnitModel:
                    _nan_if_none(d.get("jack_noise_m")), _nan_if_none(d.get("spool_noise_m")), dict(d.get("notes", {})),
                    reading_error_m=_reading_error(d.get("reading_error_m", 0.0)),
                    operational_mean=operational[0], operational_covariance=operational[1],
-                   operational_windows=int(d.get("operational_windows", 0)))
+                   operational_windows=int(d.get("operational_windows", 0)),
+                   operational_passes=int(d.get("operational_passes", 0)))
 
 
 def _gaussian(mean, covariance) -> tuple[np.ndarray, np.ndarray]:

@@ -77,7 +77,10 @@ class LevelConfirmation:
         if not diagnosis.named:
             return dict(self.confirmed)
         faults = {**diagnosis.faults, "flow_gain_loss": diagnosis.flow_gain_loss}
+        withheld = getattr(diagnosis, "withheld", {})
         for name in FAULT_NAMES:
+            if name in withheld:      # the window told nothing of it: no vote either way
+                continue
             recent = self._recent[name]
             recent.append(Vote.of_fault(faults.get(name)))
             level = self.confirmed[name]

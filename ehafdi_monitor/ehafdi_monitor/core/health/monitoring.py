@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ehafdi_monitor.core.diagnosis.commissioning import COMMISSION_WINDOWS
-from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser, Diagnosis, WindowTraces
+from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser, Diagnosis, OperationalTraces, WindowTraces
 from ehafdi_monitor.core.diagnosis.unit import UnitModel
 from ehafdi_monitor.core.health.advice import INSPECT, NONE, advise
 from ehafdi_monitor.core.health.confirmation import LevelConfirmation
@@ -31,9 +31,10 @@ from ehafdi_monitor.core.health.status import (
     prognosis_status,
     utc_text,
 )
-from ehafdi_monitor.core.health.units import AUTOMATIC, SERVICE, UnitState, utc_now_iso
+from ehafdi_monitor.core.health.units import AUTOMATIC, SERVICE, CommissioningOutcome, UnitState, utc_now_iso
 from ehafdi_monitor.core.prognosis.maintenance import maintenance
 from ehafdi_monitor.core.prognosis.tracker import HealthTracker
+from ehafdi_monitor.core.windows.features import FEATURE_NAMES
 
 ERROR_MEMORY_S = 10.0     # the monitor's own errors keep its status raised this long
 
@@ -46,8 +47,18 @@ class WindowInput(NamedTuple):
     invalid_reason: str
     raw_features: np.ndarray
     traces: WindowTraces
-    window_start_s: float          # ROS time of the step instant
+    window_start_s: float          # ROS time of the step instant (operational: of the first sample)
     window_end_s: float
+    window_kind: str = "step"      # or "operational": a window of ordinary operation
+    operational: OperationalTraces | None = None   # its command and samples
+
+    @classmethod
+    def of_operational(cls, window, start_s: float, end_s: float, index: int | None = None) -> "WindowInput":
+        """A core.windows.operational.OperationalWindow as the monitor gets it in a StepFeatures message."""
+        empty = WindowTraces(np.zeros(0), np.zeros(0), 0, window.sample_period_s, 0.0, 0.0)
+        return cls(window.index if index is None else index, window.valid, window.reason,
+                   np.full(len(FEATURE_NAMES), np.nan), empty, start_s, end_s, "operational",
+                   OperationalTraces.of_window(window) if window.valid else None)
 
     @classmethod
     def of_window(cls, window, raw_features, invalid_reason: str, start_s: float, end_s: float,
@@ -104,6 +115,9 @@ class Counters:
     windows_invalid: int = 0
     windows_outside_envelope: int = 0
     windows_late: int = 0          # diagnosed, but older than the stale timeout on arrival
+    operational_windows_diagnosed: int = 0
+    windows_withheld: int = 0      # operational windows that told too little of either fault
+    last_withheld_reason: str = ""
     supply_pressure_readings: int = 0
     supply_pressure_refused: int = 0
     callback_errors: int = 0
@@ -138,6 +152,10 @@ class ActuatorMonitor:
     refusal: tuple = ("", "")                    # (verdict, reason) of the last window refused by receive
     confirmation: LevelConfirmation = field(default_factory=LevelConfirmation)   # the levels alarmed on
     advised: dict = field(default_factory=dict)  # {fault: advice action} last stored as an event
+    damage_since: tuple = (0.0, 0.0)             # the last magnitudes diagnosed (fractions): where an
+                                                 # operational window's information is judged
+    last_bounds: dict = field(default_factory=dict)   # the last operational window's bound sigma per fault
+    learn_from_operation: bool = True            # healthy operational windows after commissioning refine it
     _errors: RecentCounts | None = None
 
     def __post_init__(self):
@@ -157,6 +175,7 @@ class ActuatorMonitor:
         self.tracker.set_unit(serial)
         self.unit_serial = serial
         self.confirmation.reset()
+        self.damage_since = (0.0, 0.0)
         self.advised = {}
         record = self.tracker.baseline()
         baseline, problem = None, ""
@@ -231,9 +250,19 @@ class ActuatorMonitor:
         u = self.unit
         since = u.baseline_time_s if diagnosis.commissioned else math.nan
         needed = u.needed if u.commissioning else 0
+        if diagnosis.window_kind == "operational":    # step windows commission; operation refines the baseline
+            outcome = u.take_operational(diagnosis, utc_now_iso(), window.window_end_s, self.diagnoser.model_id) \
+                if self.learn_from_operation else CommissioningOutcome()
+            if outcome.baseline is not None:
+                self.confirmation.reset()
+                self.tracker.save_baseline(outcome.baseline.to_dict(), window.window_end_s,
+                                           outcome.baseline.windows, self.diagnoser.model_id)
+            self._store_unit_events(window.window_end_s)
+            return UnitSnapshot(u.serial, diagnosis.commissioned, since, u.done, needed if u.commissioning else 0)
         outcome = u.take(diagnosis, utc_now_iso(), window.window_end_s, self.diagnoser.model_id)
         if outcome.baseline is not None:
             self.confirmation.reset()      # damage is now counted from the new baseline
+            self.damage_since = (0.0, 0.0)
             self.tracker.save_baseline(outcome.baseline.to_dict(), window.window_end_s, outcome.baseline.windows,
                                        self.diagnoser.model_id)
         self._store_unit_events(window.window_end_s)
@@ -255,9 +284,18 @@ class ActuatorMonitor:
             self.refusal = ("invalid", window.invalid_reason or "invalid window (no reason given)")
             return None
         started = time.perf_counter()
-        d = self.diagnoser.diagnose(window.raw_features, window.traces, self.measured_supply_pressure(now_steady_s),
-                                    self.unit.unit())
+        pressure = self.measured_supply_pressure(now_steady_s)
+        if window.window_kind == "operational":
+            d = self.diagnoser.diagnose_operational(window.operational, pressure, self.unit.unit(), self.damage_since)
+        else:
+            d = self.diagnoser.diagnose(window.raw_features, window.traces, pressure, self.unit.unit())
         diagnose_ms = (time.perf_counter() - started) * 1e3
+        self.last_bounds = d.bound_sigma_pct
+        if d.verdict == "withheld":       # no diagnosis at all: the health published stands
+            c.windows_withheld += 1
+            c.last_withheld_reason = _cut(f"window {window.window_index}: {d.reason}")
+            self.refusal = ("withheld", d.reason)
+            return None
         if d.verdict == "invalid":
             self._invalid(f"window {window.window_index}: {d.reason}")
             self.refusal = ("invalid", d.reason)
@@ -273,6 +311,11 @@ class ActuatorMonitor:
         if not current:
             c.windows_late += 1
         c.windows_diagnosed += 1
+        if d.window_kind == "operational":
+            c.operational_windows_diagnosed += 1
+        if d.named:
+            self.damage_since = tuple(f.magnitude_pct / 100.0 if f is not None else last
+                                      for f, last in zip((d.clogging, d.gain_loss), self.damage_since))
         unit = self._commissioning_step(d, window)
         confirmed = self.confirmation.update(d)
         assessment = Assessment(d, window, age, current, None, diagnose_ms, unit=unit, confirmed=confirmed)
@@ -367,7 +410,7 @@ class ActuatorMonitor:
                       for name, label, f in (("clogging", "clogging", d.clogging), ("gain_loss", "gain loss", d.gain_loss),
                                              ("flow_gain_loss", "main-stage flow-gain loss", d.flow_gain_loss))
                       if f is not None}
-            values.update({"verdict": d.verdict, "reason": d.reason, "topology": d.topology,
+            values.update({"window_kind": d.window_kind, "verdict": d.verdict, "reason": d.reason, "topology": d.topology,
                            "consistent": d.consistent, "window_index": last.window.window_index,
                            "window_age_s": f"{last.window_age_s:.3f}", "current": last.current,
                            "diagnose_ms": f"{last.diagnose_ms:.3f}",
@@ -376,7 +419,8 @@ class ActuatorMonitor:
                            "residual": f"{d.residual:.3f}", "residual_threshold": f"{d.residual_threshold:.3f}"})
             for name, f in {**d.faults, "flow_gain_loss": d.flow_gain_loss}.items():
                 if f is None:
-                    values[f"{name}_level"] = "not estimated (the two-fault model fits)"
+                    values[f"{name}_level"] = (f"withheld: {d.withheld[name]}" if name in d.withheld else
+                                               "not estimated (the two-fault model fits)")
                     continue
                 values.update({f"{name}_level": f.level if d.named and f.named else "unknown",
                                f"{name}_confirmed_level": last.confirmed.get(name, 0),

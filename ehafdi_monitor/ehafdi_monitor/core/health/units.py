@@ -5,6 +5,10 @@ a serial it has never seen is diagnosed against the tolerance prior and, with au
 commissioned on its first diagnosable windows. Commissioning by service does the same on demand,
 for a new unit or after maintenance, and is not refused for wear: the maintainer knows the unit.
 
+Once commissioned, the unit's first healthy operational windows (its first minutes of ordinary
+operation) refine the baseline for operational diagnosis (core.diagnosis.commissioning
+.operational_baseline); a new commissioning starts that again.
+
 While it collects windows, each is diagnosed against the prior (core.diagnosis.commissioning takes
 that prior out again when it combines them); the health published meanwhile is the uncommissioned
 unit's, with its wider intervals. Pure: no rclpy.
@@ -18,10 +22,13 @@ from dataclasses import dataclass, field, replace
 
 from ehafdi_monitor.core.diagnosis.commissioning import (
     COMMISSION_WINDOWS,
+    OPERATIONAL_PASSES,
     CommissioningError,
     WindowEstimate,
     commission,
     commissionable,
+    operational_baseline,
+    operational_evidence,
     worn_reason,
 )
 from ehafdi_monitor.core.diagnosis.unit import UnitModel
@@ -52,6 +59,7 @@ class UnitState:
     seen: int = 0                            # windows the commissioning has looked at
     refused: str = ""                        # why the last commissioning made no baseline
     history: list = field(default_factory=list)   # (kind, detail) of what happened, for the store
+    operational: list = field(default_factory=list)   # evidence of healthy operational windows since commissioning
 
     @classmethod
     def of(cls, serial: str, prior: UnitModel, baseline: UnitModel | None = None, baseline_time_s: float = math.nan,
@@ -111,6 +119,45 @@ class UnitState:
                                 f"({self.needed} needed)")
         return CommissioningOutcome()
 
+    @property
+    def learning_operation(self) -> bool:
+        """The baseline is commissioned and not yet refined by all its passes of operational windows."""
+        return (self.baseline is not None and not self.commissioning
+                and self.baseline.operational_passes < OPERATIONAL_PASSES)
+
+    def take_operational(self, diagnosis, since_iso: str = "", window_time_s: float = math.nan,
+                         model_id: str = "") -> CommissioningOutcome:
+        """One operational window: after commissioning, its evidence kept until `needed` healthy
+        windows refine the baseline; while a commissioning has had no step window, the same many
+        commission the unit on operation alone (its tolerance prior refined). The new baseline is
+        in the outcome."""
+        evidence = operational_evidence(diagnosis) if (self.learning_operation or self.commissioning) else None
+        if evidence is None:
+            return CommissioningOutcome()
+        if self.commissioning and self.done:
+            return CommissioningOutcome()        # step windows commission this unit
+        self.operational.append(evidence)
+        if len(self.operational) < self.needed:
+            return CommissioningOutcome()
+        basis = self.baseline if not self.commissioning else replace(
+            self.prior, commissioned=True, since=since_iso or utc_now_iso(), model_id=model_id,
+            notes={"commissioned_on": "operation"})
+        try:
+            refined = operational_baseline(basis, self.operational)
+        except CommissioningError as error:
+            self.operational = []
+            self.history.append(("operational_baseline_refused", str(error)))
+            return CommissioningOutcome(refused=str(error))
+        self.operational = []
+        if self.commissioning:
+            self.baseline, self.baseline_time_s, self.collecting = refined, window_time_s, None
+            self.history.append(("commissioned", f"{self.started_by}; {refined.operational_windows} operational "
+                                                 "windows, no step test"))
+        else:
+            self.baseline = refined
+            self.history.append(("operational_baseline", f"{refined.operational_windows} operational windows"))
+        return CommissioningOutcome(baseline=refined)
+
     def _finish(self, since_iso: str, window_time_s: float, model_id: str) -> CommissioningOutcome:
         try:
             baseline = commission(self.collecting, self.prior, self.serial, since_iso, model_id)
@@ -121,6 +168,7 @@ class UnitState:
             if worn:
                 return self._refuse(worn)
         self.baseline, self.baseline_time_s, self.collecting = baseline, window_time_s, None
+        self.operational = []
         self.history.append(("commissioned", f"{self.started_by}; {baseline.windows} windows"))
         return CommissioningOutcome(baseline=baseline)
 
@@ -134,7 +182,11 @@ class UnitState:
         if self.commissioning:
             return f"commissioning {self.done}/{self.needed}"
         if self.baseline is not None:
-            return f"commissioned since {self.baseline.since} on {self.baseline.windows} windows"
+            passes = self.baseline.operational_passes
+            operation = (f"; refined by {self.baseline.operational_windows} operational windows" if passes else "") + (
+                f"; operational baseline pass {passes + 1}/{OPERATIONAL_PASSES}: {len(self.operational)}/{self.needed}"
+                if self.operational else "")
+            return f"commissioned since {self.baseline.since} on {self.baseline.windows} windows{operation}"
         if self.refused:
             return f"not commissioned: {self.refused}"
         return "not commissioned: faults counted from the design, within the unit's tolerances"

@@ -56,7 +56,8 @@ BASELINE_COLUMNS = ("id", "unit_serial", "wall_time_s", "sim_time_s", "windows",
                     "document", "superseded_wall_time_s")
 EVENT_COLUMNS = ("id", "unit_serial", "wall_time_s", "sim_time_s", "kind", "detail")
 EVENT_KINDS = ("unit_seen", "commissioning_started", "commissioned", "commissioning_refused",
-               "commissioning_cancelled", "maintenance", "model_changed", "advice")
+               "commissioning_cancelled", "operational_baseline", "operational_baseline_refused", "maintenance",
+               "model_changed", "advice")
 # the tables schema version 2 adds to version 1 (ids never reused: after_row_id stays meaningful)
 _V2_TABLES = (
     ("CREATE TABLE IF NOT EXISTS baseline (id INTEGER PRIMARY KEY AUTOINCREMENT, unit_serial TEXT NOT NULL, "

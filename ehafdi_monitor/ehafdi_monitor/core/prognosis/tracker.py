@@ -249,10 +249,15 @@ class HealthTracker:
         if self.store is None and self._opener is not None and self._records % REOPEN_EVERY == 0:
             self._open(resume_from_store=False)   # memory holds the trend; the store gets what follows
         outcomes = {}
-        if diagnosis.clogging is not None:
+        if any(f is not None for f in diagnosis.faults.values()):
             verdict = DIAGNOSED if diagnosis.verdict == "diagnosed" else diagnosis.verdict
-            outcomes = self.prognoser.update(t_h, {name: (f.magnitude_pct, f.sigma_pct, verdict)
-                                                   for name, f in diagnosis.faults.items()})
+            # each fault weighed by its own sigma: one an operational window withheld (it names no
+            # level there) still adds its information to the trend
+            updates = {name: (f.magnitude_pct, f.sigma_pct, verdict) for name, f in diagnosis.faults.items()
+                       if f is not None}
+            updates.update({name: (m, s, verdict) for name, (m, s) in
+                            diagnosis.details.get("withheld_estimates", {}).items()})
+            outcomes = self.prognoser.update(t_h, updates)
         if self.store is not None:
             row = HistoryRow(wall_time_s=time.time() if wall_time_s is None else wall_time_s,
                              sim_time_s=window_time_s, window_index=int(window_index), model_id=model_id,

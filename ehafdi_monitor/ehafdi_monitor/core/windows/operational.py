@@ -2,7 +2,7 @@
 at a fixed length and overlap for the in-flight diagnosis.
 
 A step test is not ordinary operation: a window holding a command step of MIN_STEP_M or more is
-left to the step windower. A window is invalid, with a reason, where a sample is lost or the jack
+not cut (the step windower has it; skipped_steps counts them). A window is invalid, with a reason, where a sample is lost or the jack
 comes near an end stop; a gap in the sample stream or a change of rate starts the cutting afresh.
 Memory is bounded: one window of samples per signal, preallocated for the rate.
 """
@@ -73,6 +73,7 @@ class OperationalWindower:
         self.max_position_m = max_position_m
         self.gap_tolerance = float(gap_tolerance)
         self._windows = 0
+        self.skipped_steps = 0         # windows not cut: they held a step test
         self._set_period(float(sample_period_s))
 
     def _set_period(self, sample_period_s: float) -> None:
@@ -95,9 +96,11 @@ class OperationalWindower:
     def buffer_samples(self) -> int:
         return self._buffer.size
 
-    def mark_gap(self) -> None:
-        """The stream lost samples: what is held is no window of ordinary operation."""
+    def mark_gap(self, reason: str = "") -> list:
+        """The stream lost samples: what is held is no window of ordinary operation (none is
+        emitted; the list is empty, as the step windower's can be)."""
         self._restart()
+        return []
 
     def push(self, t0_s: float, command_m, jack_m, spool_m, sample_period_s: float | None = None) -> list:
         """Add a block of aligned samples; return the windows it completes, in order."""
@@ -121,7 +124,9 @@ class OperationalWindower:
             self._count += k
             cursor += k
             if self._count == self._capacity:
-                out.append(self._emit())
+                window = self._emit()
+                if window is not None:
+                    out.append(window)
                 keep = self._capacity - self._hop
                 self._buffer[:, :keep] = self._buffer[:, self._hop:].copy()
                 self._count = keep
@@ -129,7 +134,12 @@ class OperationalWindower:
         self._expected = float(t0_s) + n * period
         return out
 
-    def _emit(self) -> OperationalWindow:
+    def _emit(self) -> OperationalWindow | None:
+        command = self._buffer[0]
+        jumps = np.abs(np.diff(command))
+        if jumps.size and float(np.nanmax(jumps, initial=0.0)) >= self.min_step_m:
+            self.skipped_steps += 1
+            return None
         command, jack, spool = (row.copy() for row in self._buffer)
         reason = operational_problem(command, jack, spool, self.min_step_m, self.max_position_m)
         window = OperationalWindow(self._windows, float(self._t_first), self.sample_period_s, command, jack, spool,

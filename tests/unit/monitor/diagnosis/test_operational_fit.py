@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ehafdi_monitor.core.diagnosis.commissioning import CommissioningError, operational_baseline
+from ehafdi_monitor.core.diagnosis.commissioning import CommissioningError, operational_baseline, operational_evidence
 from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser, OperationalTraces
 from ehafdi_monitor.core.diagnosis.information import GATE_SIGMA_PCT
 from ehafdi_monitor.core.diagnosis.unit import INDEX, PARAMETERS, UnitModel
@@ -112,7 +112,7 @@ def test_healthy_operational_windows_refine_a_commissioned_baseline(diagnoser):
     changes = {name: float(cases[name][0]) for name in ("flow_gain_factor", "feedback_wire_factor",
                                                         "amplifier_gain_factor", "leakage_factor", "friction_factor")}
     healthy = [diagnoser.diagnose_operational(t, unit=unit) for t in flown("active", 11.0, 37, **changes)]
-    refined = operational_baseline(unit, healthy)
+    refined = operational_baseline(unit, [operational_evidence(d) for d in healthy])
     assert refined.operational_windows == sum(d.verdict == "diagnosed" for d in healthy) >= 8
     np.testing.assert_array_equal(refined.mean, unit.mean)        # step windows keep the step baseline
     before, after = [], []
@@ -124,4 +124,4 @@ def test_healthy_operational_windows_refine_a_commissioned_baseline(diagnoser):
     restored = UnitModel.from_dict(refined.to_dict())
     np.testing.assert_allclose(restored.operational_mean, refined.operational_mean)
     with pytest.raises(CommissioningError, match="5 or more"):
-        operational_baseline(unit, healthy[:3])
+        operational_baseline(unit, [operational_evidence(d) for d in healthy[:3]])

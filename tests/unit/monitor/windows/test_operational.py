@@ -50,18 +50,19 @@ def test_the_blocks_do_not_change_the_windows():
         np.testing.assert_array_equal(a.spool_m, b.spool_m)
 
 
-def test_a_step_test_a_lost_sample_and_an_end_stop_are_no_operational_window():
+def test_a_step_test_is_not_cut_and_a_lost_sample_or_an_end_stop_is_no_operational_window():
     t, c, j, s = record(4.1)
     c = c.copy()
     c[12_000:] += 0.01                       # a 10 mm step in the second window
     j = j.copy()
     j[25_000] = np.nan                       # a lost jack sample in the third
     j[35_000:] = 0.2                         # the fourth at the end stop
-    windows = operational_windows(t, c, j, s, window_s=1.0)
+    windower = node_operational_windower(1.0)
+    windows = windower.push(0.0, c, j, s)
+    assert windower.skipped_steps == 1 and [round(w.start_time_s) for w in windows] == [0, 2, 3]
     assert windows[0].valid
-    assert "step test" in windows[1].reason
-    assert "lost" in windows[2].reason
-    assert "end stop" in windows[3].reason
+    assert "lost" in windows[1].reason
+    assert "end stop" in windows[2].reason
 
 
 def test_a_gap_starts_the_cutting_afresh():
