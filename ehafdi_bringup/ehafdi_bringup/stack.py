@@ -1,8 +1,9 @@
 """ehafdi-stack: simulator, feature and monitor nodes on one executor, with the live health state.
 
 For machines without the ROS command line. Accepts --ros-args (remaps, parameters); the nodes
-run under the namespace `eha` unless remapped. --demo commissions a unit new to the monitor, then
-injects growing faults, and stops at the end.
+run under the namespace `eha` unless remapped. --demo commissions a unit new to the monitor, flies
+it healthy (its operational baseline), injects growing faults on step tests, then flies it worn
+(the in-flight diagnosis, from the commands alone), and stops at the end.
 
 A fleet: --fleet FILE (per-actuator parameters, ehafdi_bringup/config/fleet.yaml) or --actuators N
 runs the nodes of every actuator, in its own namespace, for the roles given by --roles (simulator,
@@ -23,12 +24,13 @@ from rclpy.parameter import Parameter
 
 from ehafdi_bringup.fleet import EXECUTORS, ROLES, check_roles, run_fleet
 from ehafdi_bringup.fleet_file import FleetError, load_fleet_file, numbered_fleet
+from ehafdi_bringup.flight import flight_parameters
 from ehafdi_common.cli import ArgumentParser, fail, positive_float, positive_int
 from ehafdi_common.contract import DIAGNOSTICS, HEALTH, HEALTH_QOS
 from ehafdi_monitor.core.diagnosis.diagnoser import VERDICTS
 from ehafdi_monitor.nodes.feature_node import FeatureNode
 from ehafdi_monitor.nodes.monitor_node import MonitorNode
-from ehafdi_msgs.msg import FaultHealth, Health
+from ehafdi_msgs.msg import FaultHealth, Health, StepFeatures
 from ehafdi_sim.nodes.simulator_node import SimulatorNode
 
 NAMESPACE = "eha"
@@ -39,6 +41,10 @@ LEVEL_NAMES = {DiagnosticStatus.OK: "OK", DiagnosticStatus.WARN: "WARN", Diagnos
 DEMO_STAGES = ((0.0, 0.0, {}), (4.0, 0.0, {}), (8.0, 0.0, {}), (12.0, 0.0, {}), (17.0, 0.0, {}), (17.0, 7.0, {}),
                (17.0, 14.0, {}), (17.0, 21.0, {}), (0.0, 21.0, {}), (0.0, 7.0, {"leakage_factor": 1000.0}))
 DEMO_TESTS_PER_STAGE = 3
+# In flight, no step test: after commissioning the unit flies the active preset healthy (its first
+# operational windows refine its baseline), and after the step stages it flies both presets worn.
+DEMO_BASELINE_FLIGHT_S = 22.0
+DEMO_WORN_FLIGHT = (("active", 6.0, 12.0, 8.0), ("gentle", 6.0, 12.0, 8.0))   # preset, s, clogging, gain loss
 DEMO_NOISE_M = (10e-6, 1e-6)   # the paper's robustness test (Table III)
 # The demo's actuator is a unit as built, drawn from the tolerance table, and new to the monitor
 # at every run (its serial says when it was installed): it is commissioned on its first healthy
@@ -63,8 +69,8 @@ class HealthConsole(Node):
         self.diagnoses = 0         # counted, not kept: the console runs for as long as the stack
         self.create_subscription(Health, HEALTH, self._on_health, HEALTH_QOS)
         self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, 10)
-        print(f"{'sim t':>7} | {'injected':^13} | {'clogging':^20} | {'gain loss':^20} | {'verdict':<10} "
-              f"{'status':<5} unit", flush=True)
+        print(f"{'sim t':>7} {'window':<6} | {'injected':^13} | {'clogging':^20} | {'gain loss':^20} | "
+              f"{'verdict':<10} {'status':<5} unit", flush=True)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -83,7 +89,8 @@ class HealthConsole(Node):
         if self.monitor is not None:
             self.status = LEVEL_NAMES.get(self.monitor.status().level, "?")
         verdict = VERDICT_NAMES.get(msg.verdict, str(msg.verdict))
-        print(f"{window_s:7.2f} | {injected:^13} | {_fault_text(msg.clogging)} | {_fault_text(msg.gain_loss)} | "
+        kind = "flight" if msg.window_kind == StepFeatures.WINDOW_OPERATIONAL else "step"
+        print(f"{window_s:7.2f} {kind:<6} | {injected:^13} | {_fault_text(msg.clogging)} | {_fault_text(msg.gain_loss)} | "
               f"{verdict:<10} {self.status:<5} {_unit_text(msg)}"
               + (f"  ({msg.reason.split(':')[0]})" if msg.reason else ""), flush=True)
 
@@ -97,36 +104,69 @@ def _unit_text(msg: Health) -> str:
 
 def _fault_text(fault) -> str:
     """'L2  12.04 ± 0.060 %': the published level, the magnitude and its standard uncertainty."""
+    if fault.withheld_reason:
+        return f"{'-   withheld':<20}"
     if fault.level == FaultHealth.LEVEL_UNKNOWN:
         return f"{'L?  not named':<20}"
     return f"L{fault.level} {fault.magnitude_pct:6.2f} ± {fault.sigma_pct:5.3f} %"
 
 
 class DemoScript:
-    """Sets the simulator's fault parameters stage by stage, between step tests."""
+    """Runs the demo's phases on the simulator: step tests (a number of them at set faults) and
+    flights (a preset for a time, step tests off), each phase's parameters set as it begins."""
 
     def __init__(self, simulator: SimulatorNode, stages=DEMO_STAGES, tests_per_stage=DEMO_TESTS_PER_STAGE,
-                 healthy_tests: int = 0):
-        self.simulator, self.stages, self.tests_per_stage = simulator, stages, tests_per_stage
-        self.healthy_tests = healthy_tests      # before the first stage: the commissioning's
-        self.stage = -1
+                 healthy_tests: int = 0, baseline_flight_s: float = DEMO_BASELINE_FLIGHT_S,
+                 worn_flight=DEMO_WORN_FLIGHT):
+        self.simulator = simulator
+        undo = {name: 1.0 for stage in stages for name in stage[2]}
+        steps = {**flight_parameters("steps")["simulator_node"], "step_test_period_s": simulator.schedule.period_s}
+        self.phases = [("tests", healthy_tests, {"clogging_pct": 0.0, "gain_loss_pct": 0.0})] if healthy_tests else []
+        if baseline_flight_s > 0:
+            self.phases += [("flight", baseline_flight_s, flight_parameters("active", step_tests=False)["simulator_node"]),
+                            ("hold", 0.5, {**steps, "step_test_period_s": 0.0})]
+        for k, (clogging, gain_loss, others) in enumerate(stages):
+            first = {**steps} if k == 0 else {}
+            self.phases.append(("tests", tests_per_stage, {**first, "clogging_pct": clogging, "gain_loss_pct": gain_loss,
+                                                           **undo, **others}))
+        for preset, seconds, clogging, gain_loss in worn_flight:
+            self.phases.append(("flight", seconds, {**flight_parameters(preset, step_tests=False)["simulator_node"],
+                                                    "clogging_pct": clogging, "gain_loss_pct": gain_loss, **undo}))
+        self.phase = -1
         self.done = False
+        self._began_s, self._tests0 = 0.0, 0
         simulator.create_timer(0.02, self._tick)
 
-    def _tick(self) -> None:
+    def _tests_started(self) -> int:
+        """Step tests started by 0.1 s from now: a phase of them ends 0.1 s before the step after
+        its last, when that one's window (0.2 s) has closed and before the next one's rest."""
         schedule = self.simulator.schedule
-        # change faults 0.1 s before a step, after the previous window (0.2 s) has closed
-        tests_started = int((self.simulator.sim_time_s + 0.1 - schedule.first_step_s) // schedule.period_s) + 1
-        stage = max(0, tests_started - self.healthy_tests) // self.tests_per_stage
-        if stage >= len(self.stages):
+        if schedule.period_s <= 0:
+            return 0
+        return int((self.simulator.sim_time_s + 0.1 - schedule.first_step_s) // schedule.period_s) + 1
+
+    def _tick(self) -> None:
+        if self.done:
+            return
+        if self.phase >= 0:
+            kind, length, _ = self.phases[self.phase]
+            finished = (self._tests_started() - self._tests0 >= length if kind == "tests"
+                        else self.simulator.sim_time_s - self._began_s >= length)
+            if not finished:
+                return
+        self.phase += 1
+        if self.phase >= len(self.phases):
             self.done = True
-        elif stage != self.stage:
-            self.stage = stage
-            clogging, gain_loss, others = self.stages[stage]
-            others = {**{name: 1.0 for stage in self.stages for name in stage[2]}, **others}   # undo earlier ones
-            self.simulator.set_parameters_atomically(
-                [Parameter("clogging_pct", value=clogging), Parameter("gain_loss_pct", value=gain_loss)]
-                + [Parameter(name, value=value) for name, value in others.items()])
+            return
+        kind, length, values = self.phases[self.phase]
+        self._began_s = self.simulator.sim_time_s
+        self.simulator.set_parameters_atomically([Parameter(name, value=value) for name, value in values.items()])
+        self._tests0 = self._tests_started()      # the phase's first test is the one about to start
+        if kind == "flight":
+            print(f"demo: in flight, {values.get('command_band_hz')} Hz at {values.get('command_rms_mm')} mm RMS, "
+                  f"no step test, for {length:g} s", flush=True)
+        elif kind == "tests" and "step_test_period_s" in values and self.phase:
+            print("demo: on the ground again, step tests", flush=True)
 
 
 def build_stack(context=None, namespace: str = NAMESPACE, cli_args=None, console: bool = True,
@@ -183,9 +223,12 @@ def main(argv=None) -> int:
         commission = nodes[2].monitor.commission_windows
         demo = DemoScript(nodes[0], healthy_tests=commission)
         print(f"demo: unit {serial} (drawn from the tolerance table, unit_seed {DEMO_UNIT_SEED}), new to "
-              f"the monitor: commissioned on its first {commission} step tests, then {len(DEMO_STAGES)} fault "
-              f"stages of {DEMO_TESTS_PER_STAGE} step tests each, counted from its baseline (a 0.01 m step every "
-              f"{nodes[0].schedule.period_s:g} s); sensor noise jack {DEMO_NOISE_M[0] * 1e6:g} um, spool "
+              f"the monitor: commissioned on its first {commission} step tests, flown healthy for "
+              f"{DEMO_BASELINE_FLIGHT_S:g} s (its first operational windows refine the baseline), then "
+              f"{len(DEMO_STAGES)} fault stages of {DEMO_TESTS_PER_STAGE} step tests each, counted from its baseline "
+              f"(a 0.01 m step every {nodes[0].schedule.period_s:g} s), then flown worn, "
+              + ", ".join(f"{p} for {t:g} s" for p, t, _, _ in DEMO_WORN_FLIGHT) +
+              f" (diagnosed from the commands alone); sensor noise jack {DEMO_NOISE_M[0] * 1e6:g} um, spool "
               f"{DEMO_NOISE_M[1] * 1e6:g} um", flush=True)
     try:
         while rclpy.ok() and not (demo and demo.done):
@@ -206,6 +249,7 @@ def main(argv=None) -> int:
 def _demo_parameters(serial: str) -> dict:
     return {"simulator_node": {"unit_seed": DEMO_UNIT_SEED, "unit_serial": serial,
                                "noise_jack_sigma_m": DEMO_NOISE_M[0], "noise_spool_sigma_m": DEMO_NOISE_M[1]},
+            "feature_node": flight_parameters("active")["feature_node"],      # operational windows cut
             "monitor_node": {"unit_serial": serial}}
 
 

@@ -9,7 +9,7 @@ HERE = Path(__file__).resolve().parent
 LAUNCH_TEST_S = 300.0
 
 
-@pytest.mark.parametrize("name", ["eha_fdi_launchtest.py"])
+@pytest.mark.parametrize("name", ["eha_fdi_launchtest.py", "eha_fdi_flight_launchtest.py"])
 def test_launch_testing(commands, name):
     launch_test = shutil.which("launch_test")
     if launch_test is None:

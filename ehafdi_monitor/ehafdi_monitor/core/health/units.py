@@ -121,9 +121,13 @@ class UnitState:
 
     @property
     def learning_operation(self) -> bool:
-        """The baseline is commissioned and not yet refined by all its passes of operational windows."""
-        return (self.baseline is not None and not self.commissioning
-                and self.baseline.operational_passes < OPERATIONAL_PASSES)
+        """The baseline is commissioned and not yet refined by operational windows: once after step
+        tests, in OPERATIONAL_PASSES passes when commissioned on operation alone (from the wide
+        tolerance prior, one linearised step is not enough)."""
+        if self.baseline is None or self.commissioning:
+            return False
+        passes = OPERATIONAL_PASSES if self.baseline.notes.get("commissioned_on") == "operation" else 1
+        return self.baseline.operational_passes < passes
 
     def take_operational(self, diagnosis, since_iso: str = "", window_time_s: float = math.nan,
                          model_id: str = "") -> CommissioningOutcome:
