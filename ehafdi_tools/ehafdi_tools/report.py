@@ -105,13 +105,15 @@ class Settings:
     peer: bool               # prognostics: the ProgPy peer too
     tolerance_units: int     # tolerance sweep: units per scale (each diagnosed, then commissioned and diagnosed)
     tolerance_scales: tuple  # tolerance sweep: the scales s of the table's spreads
+    in_flight_units: int = 10   # robustness: commissioned units per population flying the command presets
 
 
 FULL = Settings(seeds=20, held_out_cases=1000, feature_step_pct=1.0, compare_cases=300, in_model_windows=5000,
                 robustness_windows=100, runs=100, peer=True, tolerance_units=TOLERANCE_UNITS,
                 tolerance_scales=tolerance_sweep.SCALES)
 QUICK = Settings(seeds=2, held_out_cases=40, feature_step_pct=5.0, compare_cases=30, in_model_windows=300,
-                 robustness_windows=10, runs=3, peer=False, tolerance_units=2, tolerance_scales=(0.0, 1.0))
+                 robustness_windows=10, runs=3, peer=False, tolerance_units=2, tolerance_scales=(0.0, 1.0),
+                 in_flight_units=2)
 
 
 def _log(message: str) -> None:
@@ -316,7 +318,7 @@ class Report:
             self.log(f"robustness: {s.in_model_windows} in-model windows, then {cases} changes x "
                      f"{s.robustness_windows} windows")
             out = robustness.run(self.diagnoser, in_model_windows=s.in_model_windows, windows=s.robustness_windows,
-                                 seed=ROBUSTNESS_SEED, progress=True)
+                                 seed=ROBUSTNESS_SEED, progress=True, in_flight_units=s.in_flight_units)
         return out
 
     @cached_property
@@ -561,6 +563,32 @@ class Report:
         axes[0, 2].legend(loc="lower left")
         return fig
 
+    def figure_error_vs_information(self, plt):
+        r = self.robustness_results["in_flight"]
+        fig, axes = _figure(plt, 1, 2, f"In flight: error against the window's information\n{r['units']} commissioned "
+                            f"units, 1 s windows of both command presets, faults 0-25 %, {_noise_label('noisy')}",
+                            (11, 5.0))
+        markers = {"active": "o", "gentle": "s"}
+        for k, fault in enumerate(FAULT_LABELS):
+            ax = axes[0, k]
+            colour = plt.get_cmap(FAULT_CMAPS[fault])(0.55)
+            rows = [x for x in r["rows"] if x["population"] == "faulted" and x[f"{fault}_told"]
+                    and x["verdict"] == "diagnosed"]
+            for preset, marker in markers.items():
+                mine = [x for x in rows if x["preset"] == preset]
+                if mine:
+                    ax.scatter([x[f"{fault}_bound_sigma_pct"] for x in mine],
+                               [abs(x[f"{fault}_est_pct"] - x[f"{fault}_true_pct"]) + 1e-6 for x in mine],
+                               marker=marker, s=14, color=colour, alpha=0.7, label=preset)
+            bounds = np.array([x[f"{fault}_bound_sigma_pct"] for x in rows]) if rows else np.array([1e-3, 1.0])
+            span = np.geomspace(max(float(np.min(bounds)), 1e-4) / 2, float(np.max(bounds)) * 2, 10)
+            ax.plot(span, 2 * span, color="0.3", ls="--", lw=0.8, label="twice the bound")
+            ax.axvline(r["gate_pct"], color="tab:red", lw=0.8, ls=":", label=f"gate {r['gate_pct']:g} pp")
+            ax.set(xscale="log", yscale="log", title=f"({'ab'[k]}) {FAULT_LABELS[fault]}",
+                   xlabel="window's bound sigma (pp)", ylabel="|error| (pp)")
+            ax.legend(loc="upper left")
+        return fig
+
     FIGURES = {   # file stem -> (drawing method, caption)
         "jack_step": ("figure_jack_step", "Jack position after the step for growing clogging (left) and "
                       "gain loss (right); the insets zoom on the overshoot (paper Figs. 4-5)."),
@@ -577,6 +605,9 @@ class Report:
         "rul_against_time": ("figure_rul_against_time", "Predicted remaining useful life (median and 5-95 % "
                              "interval) against time for one life of each kind of run, the true RUL and the "
                              f"alpha = {RUL_ALPHA:g} cone."),
+        "error_vs_information": ("figure_error_vs_information", "In flight: each diagnosed operational window's "
+                                 "error against the bound sigma its information sets (Cramer-Rao), per fault and "
+                                 "preset; windows right of the gate withhold the fault."),
         "error_vs_tolerance": ("figure_error_vs_tolerance", "Populations of units drawn from the tolerance table "
                                "with its spreads times s (0: every unit nominal), each diagnosed uncommissioned "
                                "(dashed) and commissioned on healthy tests of its own (solid): (a) RMS error per "
@@ -586,7 +617,7 @@ class Report:
     FIGURE_DATA = {"jack_step": ("time_histories",), "spool_response": ("time_histories",),
                    "normalised_features": ("feature_sweep",), "level_confusion": ("held_out_summary",),
                    "magnitude_error": ("held_out_summary",), "rul_against_time": ("rul_examples",),
-                   "error_vs_tolerance": ("tolerance_results",)}
+                   "error_vs_tolerance": ("tolerance_results",), "error_vs_information": ("robustness_results",)}
 
     # figures whose numbers are also written beside them, as NAME.json: --figures-only writes no report.md
     FIGURE_JSON = {"error_vs_tolerance": "tolerance_results"}
@@ -626,6 +657,7 @@ class Report:
         body += self.held_out_sections() + [fig("level_confusion"), fig("magnitude_error")]
         body += self.comparison_section()
         body += self.robustness_section()
+        body += self.in_flight_section() + [fig("error_vs_information")]
         body += self.tolerance_section() + [fig("error_vs_tolerance")]
         body += self.prognostics_section() + [fig("rul_against_time")]
         elapsed_s = time.perf_counter() - started   # everything is computed by now
@@ -910,6 +942,12 @@ class Report:
                 "the system's pressure transducer on `supply_pressure` the fit uses the measured pressure "
                 f"({supply_text(True)}); without it, where the two readings give different clogging levels, the "
                 f"verdict is unknown ({supply_text(False)}).")
+
+    def in_flight_section(self) -> list[str]:
+        return ["## Diagnosis in flight", "", "The in-flight tables of the robustness section (`in_flight.run`): "
+                "units within the tolerance table, commissioned on 20 step tests, a first healthy flight refining "
+                "their baseline, then flying each command preset (docs/diagnosis.md §10). Each diagnosed window's "
+                "error against its own bound:", ""]
 
     def tolerance_section(self) -> list[str]:
         r = self.tolerance_results

@@ -66,6 +66,9 @@ def main(argv=None) -> int:
                              f"without --cases (default {DEFAULT_SEED}; another seed draws other sets)")
     parser.add_argument("--in-model-windows", type=positive_int, default=5000, help="in-model windows of --robustness")
     parser.add_argument("--windows", type=positive_int, default=100, help="windows per case of --robustness")
+    parser.add_argument("--in-flight-units", type=non_negative_int, default=10, metavar="N",
+                        help="commissioned units per population of --robustness's in-flight tables (both command "
+                             "presets, healthy units and a held position); 0: none (default 10)")
     parser.add_argument("--commission", type=non_negative_int, default=None, metavar="N",
                         help="commission each case's (with --prognostics and --trajectory: each run's) unit on N "
                              "healthy step tests of its own first, as the monitor node does; 0: a unit not "
@@ -140,7 +143,8 @@ def main(argv=None) -> int:
     if args.robustness:
         from ehafdi_tools.evaluation import robustness
         results = robustness.run(diagnoser, in_model_windows=args.in_model_windows, windows=args.windows,
-                                 seed=args.seed, progress=True, commission=args.commission or 20)
+                                 seed=args.seed, progress=True, commission=args.commission or 20,
+                                 in_flight_units=args.in_flight_units)
         print(robustness.tables(results))
         if args.out:
             with open(args.out, "w") as f:

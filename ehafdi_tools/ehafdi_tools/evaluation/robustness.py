@@ -164,9 +164,11 @@ def _both(diagnoser, cases, baseline, progress, **options) -> dict:
 
 
 def run(diagnoser, *, in_model_windows: int = 5000, windows: int = 100, seed: int = 0, progress: bool = False,
-        commission: int = 20) -> dict:
+        commission: int = 20, in_flight_units: int = 0) -> dict:
     """Every table of the robustness report, measured on fresh simulated windows, uncommissioned
-    and (commission > 0) commissioned on that many healthy tests before the change."""
+    and (commission > 0) commissioned on that many healthy tests before the change; with
+    in_flight_units, the in-flight tables of both command presets (evaluation.in_flight) too."""
+    from ehafdi_tools.evaluation import in_flight
     from ehafdi_tools.evaluation.cases import evaluate
 
     rng = np.random.default_rng(seed)
@@ -216,6 +218,10 @@ def run(diagnoser, *, in_model_windows: int = 5000, windows: int = 100, seed: in
     for load in HIGH_FIDELITY_LOADS_N:
         cases = {**fault_cases(windows, rng), **plant_columns(HIGH_FIDELITY, windows), "load_n": np.full(windows, load)}
         out["high_fidelity"].append({"load_n": load, **_both(diagnoser, cases, plant_unit, progress)})
+    if in_flight_units:
+        out["in_flight"] = in_flight.run(diagnoser, units=in_flight_units, seed=int(rng.integers(2**31)),
+                                         trend_units=min(4, in_flight_units), commission=commission or 20,
+                                         progress=progress)
     return out
 
 
@@ -271,4 +277,7 @@ def tables(results: dict) -> str:
             rms = ["/".join(f"{r[mode][f'{fault}_rms_pp']:.3f}" if mode in r and np.isfinite(r[mode][f"{fault}_rms_pp"])
                             else "-" for mode in modes) for fault in ("clogging", "gain_loss")]
             lines.append(f"| {r['load_n']:g} " + cells(r) + f" {rms[0]} | {rms[1]} |")
+    if results.get("in_flight"):
+        from ehafdi_tools.evaluation import in_flight
+        lines += ["", in_flight.tables(results["in_flight"])]
     return "\n".join(lines)
