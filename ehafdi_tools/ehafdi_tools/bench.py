@@ -23,7 +23,7 @@ from ehafdi_physics.parameters import EhaParameters
 from ehafdi_physics.step_test import STEP_M, WINDOW_S, simulate_step_tests
 from ehafdi_sim.core.actuator import Actuator
 
-SECTIONS = ("simulation", "diagnosis", "feature_node", "ros", "evidence")
+SECTIONS = ("simulation", "diagnosis", "feature_node", "ros", "evidence", "in_flight")
 # The fleet run (--fleet N): faults (clogging, gain loss in %) given in turn to the actuators, each
 # well inside its level, so every diagnosis can be checked; the noise of the paper's Table III.
 FLEET_CASES = ((0.0, 0.0), (7.0, 0.0), (0.0, 12.0), (17.0, 0.0), (2.0, 7.0), (12.0, 17.0))
@@ -224,6 +224,95 @@ def bench_feature_node(stream_s: float = 10.0, rate_hz: float = 10_000.0, block_
             "alignment_pct": pct(aligner_s),
             "windowing_and_repair_pct": pct(windower_s - aligner_s),
             "features_messages_and_node_pct": pct(node_s - windower_s)}
+
+
+def bench_in_flight(seconds: float = 20.0, preset: str = "active", block_s: float = FLEET_BLOCK_S,
+                    domain_id: int | None = None) -> dict:
+    """CPU per actuator of the in-flight diagnosis at one operational window a second: the feature
+    node's callback path on a stream of ordinary operation (in the fleet's blocks) with operational
+    windows cut (1 s), the
+    StepFeatures message read back (as the monitor's raw subscription does), and the monitor's
+    diagnosis of each window against a commissioned unit whose baseline a first flight refined.
+    The baseline, in the same process: the feature node's path on the same stream without
+    operational windows. Excludes the executor and DDS."""
+    domain_id = benchmark_domain(3) if domain_id is None else domain_id
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from ehafdi_common.contract import SENSOR_TOPICS
+    from ehafdi_common.sample_block_wire import serialized_sample_block
+    from ehafdi_monitor.core.diagnosis.diagnoser import Diagnoser
+    from ehafdi_monitor.nodes.feature_node import FeatureNode
+    from ehafdi_monitor.nodes.messages import window_input
+    from ehafdi_msgs.msg import StepFeatures
+    from ehafdi_sim.core.simulator import ActuatorStream, SimulatorConfig
+    from ehafdi_tools.evaluation import in_flight
+    from ehafdi_tools.evaluation.cases import commission_units
+    from ehafdi_tools.evaluation.population import draw_population
+
+    diagnoser = Diagnoser.from_file()
+    cases = draw_population(1, 5)
+    changes = {c: float(cases[c][0]) for c in cases if c.endswith("_factor")}
+    (unit,) = commission_units(cases, diagnoser, 20)
+    monitor = in_flight._monitor(diagnoser, unit)
+    in_flight.diagnosed(monitor, in_flight.fly(changes, "gentle", in_flight.BASELINE_FLIGHT_S, 6))
+    monitor.learn_from_operation = False
+    truth = (float(cases["clogging_pct"][0]), float(cases["gain_loss_pct"][0]))
+    values = {"clogging_pct": truth[0], "gain_loss_pct": truth[1], "seed": 7, "step_test_period_s": 0.0,
+              **in_flight.PAPER_NOISE, **changes}
+    band, rms_mm = in_flight.COMMAND_PRESETS[preset]
+    values.update(command_profile="random", command_band_hz=list(band), command_rms_mm=rms_mm)
+    config = SimulatorConfig.from_values(values)
+    rate = float(config["sensor_rate_hz"])
+    block = ActuatorStream(config).next_block(int(round(seconds * rate)))
+    block_n = int(round(block_s * rate))
+    messages = [(topic, serialized_sample_block(int(round(k / rate * 1e9)), k, 1.0 / rate, values_m[k:k + block_n]))
+                for k in range(0, block.command_m.size - block_n + 1, block_n)
+                for topic, values_m in zip(SENSOR_TOPICS, (block.command_m, block.jack_m, block.spool_m))]
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    published = []
+    try:
+        def node_path(operational_s: float) -> float:
+            node = FeatureNode(context=context, namespace=f"flight{len(published)}", parameter_overrides=[
+                rclpy.parameter.Parameter("operational_window_s", value=operational_s)])
+            node.features_publisher.publish = lambda msg: published.append(serialize_message(msg))
+            start = time.thread_time()
+            for topic, data in messages:
+                node.on_serialized_block(topic, data)
+            elapsed = time.thread_time() - start
+            node.destroy_node()
+            return elapsed
+
+        node_path(1.0)                                          # warm-up
+        published.clear()
+        with_windows = min(node_path(1.0) for _ in range(2))
+        operational = [data for data in published[:len(published) // 2]]
+        steps_only = min(node_path(0.0) for _ in range(2))
+    finally:
+        context.try_shutdown()
+    read_s, diagnose_s, told = 0.0, 0.0, {"clogging": 0, "gain_loss": 0}
+    for data in operational:
+        start = time.thread_time()
+        window = window_input(deserialize_message(data, StepFeatures))
+        middle = time.thread_time()
+        assessment = monitor.receive(window, window.window_end_s, window.window_end_s, track=False)
+        diagnose_s += time.thread_time() - middle
+        read_s += middle - start
+        if assessment is not None:
+            for fault, f in assessment.diagnosis.faults.items():
+                told[fault] += f is not None
+    pct = lambda s_: round(100.0 * s_ / seconds, 3)   # noqa: E731
+    windows = len(operational)
+    total = with_windows + read_s + diagnose_s
+    return {"preset": preset, "stream_s": seconds, "block_s": block_s, "operational_windows": windows,
+            "windows_telling": told, "feature_node_pct": pct(with_windows),
+            "feature_node_step_windows_only_pct": pct(steps_only),
+            "features_message_read_pct": pct(read_s), "diagnosis_pct": pct(diagnose_s),
+            "diagnosis_ms_per_window": round(1e3 * diagnose_s / max(windows, 1), 2),
+            "feature_and_monitor_pct_of_one_core": pct(total), "target_pct": 3.0,
+            "vs_step_windows_only_feature_node": round(total / steps_only, 2) if steps_only else None}
 
 
 def bench_ros(seconds: float = 20.0, domain_id: int | None = None) -> dict:
@@ -1001,7 +1090,7 @@ def main(argv=None) -> int:
         return _write(report)
     benches = {"simulation": lambda: bench_simulation(args.batch_size), "diagnosis": bench_diagnosis,
                "feature_node": bench_feature_node, "ros": lambda: bench_ros(args.ros_seconds),
-               "evidence": lambda: bench_evidence(args.evidence_seconds)}
+               "evidence": lambda: bench_evidence(args.evidence_seconds), "in_flight": bench_in_flight}
     chosen = [name for name in SECTIONS if name in (args.only or SECTIONS)]
     report = {}
     for name in tqdm(chosen, desc="ehafdi-bench", unit="section", file=sys.stderr):

@@ -116,4 +116,5 @@ def test_launch_arguments_are_the_documented_ones(commands, line):
     ros2_or_skip()
     shown = commands.start(line)
     assert shown.wait(60) == 0, shown.tail()
-    assert re.findall(r"^\s+'(\w+)':", shown.output(), flags=re.M) == ["namespace", "params_file"], shown.tail()
+    assert re.findall(r"^\s+'(\w+)':", shown.output(), flags=re.M) == ["namespace", "params_file", "command_profile",
+                                                                      "step_tests"], shown.tail()

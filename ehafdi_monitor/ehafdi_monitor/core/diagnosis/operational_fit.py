@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.fft import irfft, next_fast_len, rfft
 
 from ehafdi_monitor.core.diagnosis.fit import RefinementError, unit_at
 from ehafdi_monitor.core.diagnosis.noise import RESOLUTION_FLOOR_M
@@ -46,6 +47,8 @@ DIFFERENCE_STEP = 2e-4       # of each damage fraction
 REJACOBIAN_STEP = 2e-3       # a step this large: the Jacobian again where the iterate is now
 TOLERANCE = 1e-5             # damage fraction: the fit has converged below this step
 SIGMA_TOLERANCE = 0.05       # or below this share of the damage's own sigma
+LINEAR_SIGMAS = 3.0          # or within this many sigmas of where a fresh Jacobian was taken: the model
+                             # is linear over it (the Jacobian moves by a thousandth), no replay to check
 # The unit's unknowns held at what the monitor knows of them, and their finite-difference steps.
 # The jack transducer's lag is not among them: it moves the replayed spool by a thousandth of a
 # micrometre.
@@ -102,14 +105,20 @@ def _replay(physics: EhaParameters, thetas: np.ndarray, command, feedback, intra
 
 
 def newey_west(jacobian: np.ndarray, residual: np.ndarray, lags: int) -> np.ndarray:
-    """(J'J)^-1 S (J'J)^-1, S the Bartlett-weighted sum of the scores' autocovariances up to `lags`."""
+    """(J'J)^-1 S (J'J)^-1, S the Bartlett-weighted sum of the scores' autocovariances up to `lags`
+    (their cross-correlations by FFT: a window holds 10^4 samples)."""
     inverse = np.linalg.inv(jacobian.T @ jacobian)
     scores = jacobian * residual[:, None]
+    n, p = scores.shape
+    size = next_fast_len(n + lags + 1, real=True)     # padded past the lags kept: no wrap-around reaches them
+    spectra = rfft(scores, size, axis=0)
+    weights = 1.0 - np.arange(1, lags + 1) / (lags + 1.0)
     s = scores.T @ scores
-    for lag in range(1, lags + 1):
-        gamma = scores[:-lag].T @ scores[lag:]
-        s += (1.0 - lag / (lags + 1.0)) * (gamma + gamma.T)
-    n, p = jacobian.shape
+    for a in range(p):
+        for b in range(p):
+            correlation = irfft(np.conj(spectra[:, a]) * spectra[:, b], size)[1:lags + 1]   # sum_k s_a[k] s_b[k+l]
+            s[a, b] += weights @ correlation
+            s[b, a] += weights @ correlation            # and its transpose: Gamma_l + Gamma_l'
     return inverse @ s @ inverse * n / max(n - p, 1)
 
 
@@ -139,7 +148,8 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
     jacobian, inverse, base, iteration = None, None, None, 0
     sigma_floor = max(spool_sigma_m, RESOLUTION_FLOOR_M)
     for iteration in range(1, MAX_ITERATIONS + 1):
-        if jacobian is None:
+        fresh = jacobian is None
+        if fresh:
             rows = np.vstack([theta, theta + [DIFFERENCE_STEP, 0.0], theta + [0.0, DIFFERENCE_STEP]])
             model_jack, reading = _replay(physics, rows, command, jack, intra, rate_hz, spool_lag, law)
             base = reading[0, burn_in:]
@@ -154,7 +164,7 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
         theta_new = np.clip(theta + delta, -0.9, 0.95)   # a damage below the unit's own reads negative: unbiased
         step = theta_new - theta
         theta = theta_new
-        if np.all(np.abs(step) < np.maximum(TOLERANCE, SIGMA_TOLERANCE * sigma)):
+        if np.all(np.abs(step) < np.maximum(TOLERANCE, (LINEAR_SIGMAS if fresh else SIGMA_TOLERANCE) * sigma)):
             break
         if np.max(np.abs(step)) > REJACOBIAN_STEP:
             jacobian = None

@@ -126,8 +126,11 @@ class UnitState:
         tolerance prior, one linearised step is not enough)."""
         if self.baseline is None or self.commissioning:
             return False
-        passes = OPERATIONAL_PASSES if self.baseline.notes.get("commissioned_on") == "operation" else 1
-        return self.baseline.operational_passes < passes
+        return self.baseline.operational_passes < self._passes_needed()
+
+    def _passes_needed(self) -> int:
+        on_operation = self.baseline is not None and self.baseline.notes.get("commissioned_on") == "operation"
+        return OPERATIONAL_PASSES if on_operation or self.commissioning else 1
 
     def take_operational(self, diagnosis, since_iso: str = "", window_time_s: float = math.nan,
                          model_id: str = "") -> CommissioningOutcome:
@@ -188,7 +191,7 @@ class UnitState:
         if self.baseline is not None:
             passes = self.baseline.operational_passes
             operation = (f"; refined by {self.baseline.operational_windows} operational windows" if passes else "") + (
-                f"; operational baseline pass {passes + 1}/{OPERATIONAL_PASSES}: {len(self.operational)}/{self.needed}"
+                f"; operational baseline pass {passes + 1}/{self._passes_needed()}: {len(self.operational)}/{self.needed}"
                 if self.operational else "")
             return f"commissioned since {self.baseline.since} on {self.baseline.windows} windows{operation}"
         if self.refused:

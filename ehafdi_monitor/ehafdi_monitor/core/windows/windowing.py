@@ -205,14 +205,18 @@ class StepWindower:
         first = self._samples_since_anchor
 
         last = self._last_command
+        last_change = None      # the block's last command change, where changes were passed over
         if last is not None and command_m[0] == last and (command_m == last).all():
             changes = ()        # the usual block: the command holds
         else:
             positions, before, delta, self._last_command = _command_changes(command_m, last)
-            changes = zip(positions.tolist(), before.tolist(), delta.tolist())
+            changes, last_change = self._events(positions, before, delta)
         cursor = 0
-        for p, b, d in changes:
+        previous = None                # the last command change before the one at hand, in this block
+        for p, b, d, q in changes:
             self._take(out, jack_m, spool_m, cursor, p)
+            if q is not None:          # changes passed over since: the rest counts from the last of them
+                self._rest_len = min(self._rest_len, p - q)
             cut = self._open
             time_s = self._anchor_t + (first + p) * period
             if cut:
@@ -226,10 +230,30 @@ class StepWindower:
                     self._reason = "command sample lost just before the step: the step instant is not known"
             self._rest_len = 0      # the actuator moves after any command change: no rest before it
             cursor = p
+            previous = p
         self._take(out, jack_m, spool_m, cursor, n)
+        if last_change is not None and last_change != previous:
+            self._rest_len = min(self._rest_len, n - last_change)
         self._last_command_known = math.isfinite(command_m[-1])
         self._samples_since_anchor += n
         return out
+
+    def _events(self, positions, before, delta) -> tuple[list, int | None]:
+        """The command changes that do something, (position, before, change, the change before
+        it or None), and the block's last change: every step, and the first change while a
+        window may be open (the block's first, and the first after each step), which cuts it.
+        The others, a flown command's every sample, only end the rest, which the last of them
+        before each event (and the block's last) tells: one Python step per event, not per sample."""
+        if positions.size == 0:
+            return [], None
+        big = np.abs(delta) >= self.min_step_m
+        keep = big.copy()
+        keep[0] = True
+        keep[1:] |= big[:-1]
+        index = np.flatnonzero(keep)
+        prior = [int(positions[k - 1]) if k > 0 and not keep[k - 1] else None for k in index.tolist()]
+        events = list(zip(positions[index].tolist(), before[index].tolist(), delta[index].tolist(), prior))
+        return events, int(positions[-1])
 
     def mark_gap(self, reason: str = "gap in the sample stream") -> list[Window]:
         """The stream lost samples: emit the open window as invalid and forget the history."""
