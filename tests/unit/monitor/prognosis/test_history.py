@@ -405,7 +405,8 @@ def test_events_round_trip_and_unknown_kinds_are_refused(tmp_path):
                                                                                 ("too few windows", 9.0)]
         assert store.events("SN9") == [] and store.knows_unit("SN2") and not store.knows_unit("SN9")
     assert set(EVENT_KINDS) == {"unit_seen", "commissioning_started", "commissioned", "commissioning_refused",
-                                "commissioning_cancelled", "maintenance", "model_changed", "advice"}
+                                "commissioning_cancelled", "operational_baseline", "operational_baseline_refused",
+                                "maintenance", "model_changed", "advice"}
 
 
 # The schema that schema version 1 created, as it created it (the upgrade must take such files).
