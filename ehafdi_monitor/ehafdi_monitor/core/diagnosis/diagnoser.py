@@ -383,7 +383,7 @@ class Diagnoser:
         try:
             fit = fit_operational(traces.command_m, traces.jack_m, traces.spool_m, traces.sample_period_s,
                                   params=params, unit=unit, seed_total=total, spool_sigma_m=spool_sigma,
-                                  jack_sigma_m=jack_sigma, law=law)
+                                  jack_sigma_m=jack_sigma, law=law, jack_threshold=self.novelty_threshold)
         except RefinementError as error:
             return Diagnosis("invalid", f"operational fit: {error}", **noise)
         # what the model leaves, over what the sensors' noise (and a jack record that is not the

@@ -124,9 +124,11 @@ def newey_west(jacobian: np.ndarray, residual: np.ndarray, lags: int) -> np.ndar
 
 def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, params: EhaParameters, unit: UnitModel,
                     seed_total=(0.0, 0.0), spool_sigma_m: float, jack_sigma_m: float,
-                    law: str = "physical") -> OperationalFit:
+                    law: str = "physical", jack_threshold: float = math.inf) -> OperationalFit:
     """Fit both damages (since commissioning) to one operational window of finite samples.
     seed_total: the fault laws' fractions to start from (what the monitor last knew of the unit).
+    jack_threshold: a jack residual (over its noise variance) above it, with the flow-gain change
+    taken as a scale of the travel, has that change fitted again on the replayed jack itself.
     Raises RefinementError when the window does not allow the fit."""
     command, jack, spool = (np.ascontiguousarray(np.asarray(v, dtype=float)) for v in (command_m, jack_m, spool_m))
     if not (command.shape == jack.shape == spool.shape and command.ndim == 1):
@@ -207,6 +209,9 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
     evidence = (("clogging", "gain_loss", *held), design.T @ design / variance, design.T @ at_mean / variance)
     jack_residual, flow, flow_sigma, jack_flow = _jack_witness(jack, model_jack[0], burn_in, jack_lag, sample_period_s,
                                                                jack_sigma_m)
+    if float(np.mean(jack_flow ** 2)) > jack_threshold * max(jack_sigma_m, RESOLUTION_FLOOR_M) ** 2:
+        flow, flow_sigma, jack_flow = _refit_flow_gain(physics, theta, command, jack, intra, rate_hz, spool_lag, law,
+                                                       burn_in, jack_lag, flow, jack_sigma_m)
     return OperationalFit(float(since[0]), float(since[1]), covariance, data_covariance, evidence,
                           (float(theta[0]), float(theta[1])), spool_residual, jack_residual, flow, flow_sigma,
                           jack_flow, iteration, int(measured.size))
@@ -222,6 +227,37 @@ def _since_commissioning(total: np.ndarray, covariance: np.ndarray, cross: np.nd
     jac = np.hstack([np.diag(1.0 / (1.0 - base)), np.diag(-(1.0 - total) / (1.0 - base) ** 2)])
     joint = np.block([[covariance, cross], [cross.T, base_cov]])
     return since, jac @ joint @ jac.T
+
+
+FLOW_STEP = 1e-3              # of the main-stage flow-gain factor, in its refit on the jack
+
+
+def _refit_flow_gain(physics, theta, command, jack, intra, rate_hz, spool_lag, law, burn_in, jack_lag, change,
+                     jack_sigma_m, passes: int = 2):
+    """The main-stage flow-gain change fitted on the replayed jack (its offset free), Gauss-Newton
+    from the travel-scale estimate: (change, its sigma, what is left). The flow gain acts on the
+    jack only, so the spool fit stands."""
+    period = 1.0 / rate_hz
+    observed = jack[burn_in:]
+
+    def jack_at(factor):
+        moved = changed_parameters(physics, flow_gain_factor=min(max(factor, 0.2), 2.0))
+        model_jack, _ = _replay(moved, theta[None], command, jack, intra, rate_hz, spool_lag, law)
+        return sensor_lag(model_jack[0], jack_lag, period)[burn_in:]
+
+    factor = 1.0 + change
+    sigma = math.inf
+    for _ in range(passes):
+        base, stepped = jack_at(factor), jack_at(factor + FLOW_STEP)
+        column = (stepped - base) / FLOW_STEP
+        design = np.column_stack([np.ones(column.size), column])
+        delta, *_ = np.linalg.lstsq(design, observed - base, rcond=None)
+        factor += float(delta[1])
+        left = observed - base - design @ delta
+        sigma = math.sqrt(max(float(newey_west(column[:, None] - column.mean(), left,
+                                               int(round(RESPONSE_S * rate_hz)))[0, 0]),
+                              max(jack_sigma_m, RESOLUTION_FLOOR_M) ** 2 / float(np.var(column) * column.size)))
+    return factor - 1.0, sigma, left
 
 
 def _jack_witness(jack, model_jack, burn_in: int, jack_lag_s: float, period_s: float, jack_sigma_m: float):

@@ -125,3 +125,16 @@ def test_healthy_operational_windows_refine_a_commissioned_baseline(diagnoser):
     np.testing.assert_allclose(restored.operational_mean, refined.operational_mean)
     with pytest.raises(CommissioningError, match="5 or more"):
         operational_baseline(unit, [operational_evidence(d) for d in healthy[:3]])
+
+
+def test_the_third_fault_and_what_the_model_lacks_in_flight(diagnoser):
+    """A main-stage flow-gain loss of 10 % is named as the third fault, the two faults still right;
+    a worn piston seal (leakage x1000), which the model lacks, is 'unknown', never a named level."""
+    unit = known_unit()
+    for traces in flown("active", 3.0, 39, 8.0, 6.0, flow_gain_factor=0.9):
+        d = diagnoser.diagnose_operational(traces, unit=unit, damage_since=(0.08, 0.06))
+        assert d.verdict == "diagnosed", d.reason
+        assert abs(d.flow_gain_loss.magnitude_pct - 10.0) < 0.5 and d.gain_loss.level == 1
+    for traces in flown("active", 3.0, 40, 8.0, 6.0, leakage_factor=1000.0):
+        d = diagnoser.diagnose_operational(traces, unit=unit, damage_since=(0.08, 0.06))
+        assert d.verdict == "unknown" and not d.named and "jack" in d.reason
