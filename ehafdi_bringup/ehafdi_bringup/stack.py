@@ -67,6 +67,7 @@ class HealthConsole(Node):
         self.simulator, self.monitor = simulator, monitor
         self.status = "STALE"
         self.diagnoses = 0         # counted, not kept: the console runs for as long as the stack
+        self._last_window = -1
         self.create_subscription(Health, HEALTH, self._on_health, HEALTH_QOS)
         self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, 10)
         print(f"{'sim t':>7} {'window':<6} | {'injected':^13} | {'clogging':^20} | {'gain loss':^20} | "
@@ -78,7 +79,11 @@ class HealthConsole(Node):
                 self.status = LEVEL_NAMES.get(status.level, str(status.level))
 
     def _on_health(self, msg: Health) -> None:
-        self.diagnoses += 1
+        # the last health republished because no current one came in time is no new diagnosis
+        again = not msg.current and msg.window_index == self._last_window
+        self._last_window = msg.window_index
+        if not again:
+            self.diagnoses += 1
         injected = ""
         if self.simulator is not None:
             faults = self.simulator.actuator.faults
@@ -92,7 +97,8 @@ class HealthConsole(Node):
         kind = "flight" if msg.window_kind == StepFeatures.WINDOW_OPERATIONAL else "step"
         print(f"{window_s:7.2f} {kind:<6} | {injected:^13} | {_fault_text(msg.clogging)} | {_fault_text(msg.gain_loss)} | "
               f"{verdict:<10} {self.status:<5} {_unit_text(msg)}"
-              + (f"  ({msg.reason.split(':')[0]})" if msg.reason else ""), flush=True)
+              + (f"  ({msg.reason.split(':')[0]})" if msg.reason else "")
+              + ("  (republished: no current diagnosis)" if again else ""), flush=True)
 
 
 def _unit_text(msg: Health) -> str:

@@ -229,8 +229,9 @@ class Diagnoser:
         return diagnoser
 
     def warm_up(self) -> None:
-        """Run one refinement on the healthy actuator's response, so that the compiled kernel is
-        loaded before the first real window (loading it takes a second or so)."""
+        """Run one refinement on the healthy actuator's response, and one operational diagnosis of
+        it, so that the compiled kernels are loaded before the first real window (loading them
+        takes a second or so)."""
         from ehafdi_physics.step_test import simulate_step_tests
         rest_s = self.refinement.pre_step_s
         r = simulate_step_tests(0.0, 0.0, params=self.params, step_m=self.step_m, rest_s=rest_s)
@@ -238,6 +239,10 @@ class Diagnoser:
         refine(r.jack_m[0], r.spool_m[0], n_pre, step_from_m=0.0, step_m=self.step_m,
                sample_period_s=float(r.t_s[1] - r.t_s[0]), seed=(0.0, 0.0), params=self.params,
                unit=self.tolerance_prior, config=self.refinement)
+        # and the operational path (the closed-loop kernel of the information, the FFTs), whose
+        # first window would otherwise wait for them
+        command = np.where(r.t_s < 0, 0.0, self.step_m)
+        self.diagnose_operational(OperationalTraces(command, r.jack_m[0], r.spool_m[0], float(r.t_s[1] - r.t_s[0])))
 
     def envelope_problem(self, step_m: float) -> str:
         """Why a window lies outside what the model knows; empty when it does not."""
