@@ -1,5 +1,7 @@
 """launch_testing test of eha_fdi.launch.py: the three nodes come up, health comes on /eha/health,
-every node's status on /diagnostics, and at the shutdown every process exits with status 0.
+every node's status on /diagnostics, and at the shutdown every process exits with status 0. With
+EHAFDI_LAUNCH_PROFILE=gentle or active the launch flies that preset with no step test
+(command_profile:=..., step_tests:=false), and health comes from operational windows.
 
 Run by tests/launch/test_launch_files.py through `launch_test`, or alone:
 `launch_test tests/launch/eha_fdi_launchtest.py`. (Not named test_*.py: pytest must not collect it
@@ -19,12 +21,15 @@ from launch.actions import IncludeLaunchDescription
 from launch.launch_description_sources import PythonLaunchDescriptionSource
 
 START_S = 120.0     # three processes importing torch and numba on two busy cores
+PROFILE = os.environ.get("EHAFDI_LAUNCH_PROFILE", "steps")
 STATUSES = {"eha: simulator", "eha/feature_node: sensor input", "eha: EHA health"}
 
 
 def generate_test_description():
     path = os.path.join(get_package_share_directory("ehafdi_bringup"), "launch", "eha_fdi.launch.py")
-    return launch.LaunchDescription([IncludeLaunchDescription(PythonLaunchDescriptionSource(path)),
+    flight = {} if PROFILE == "steps" else {"command_profile": PROFILE, "step_tests": "false"}
+    return launch.LaunchDescription([IncludeLaunchDescription(PythonLaunchDescriptionSource(path),
+                                                              launch_arguments=flight.items()),
                                      launch_testing.actions.ReadyToTest()])
 
 
@@ -44,7 +49,7 @@ class TestTheNodeSetRuns(unittest.TestCase):
         from diagnostic_msgs.msg import DiagnosticArray
 
         from ehafdi_common.contract import HEALTH_QOS
-        from ehafdi_msgs.msg import Health
+        from ehafdi_msgs.msg import Health, StepFeatures
 
         health, names = [], set()
         self.node.create_subscription(Health, "/eha/health", health.append, HEALTH_QOS)
@@ -56,6 +61,8 @@ class TestTheNodeSetRuns(unittest.TestCase):
         self.assertTrue(health, "no health on /eha/health")
         self.assertLessEqual(STATUSES, names)
         self.assertIn(health[-1].verdict, (Health.VERDICT_DIAGNOSED, Health.VERDICT_UNKNOWN))
+        kind = StepFeatures.WINDOW_STEP if PROFILE == "steps" else StepFeatures.WINDOW_OPERATIONAL
+        self.assertEqual(health[-1].window_kind, kind)
 
 
 @launch_testing.post_shutdown_test()
