@@ -221,9 +221,13 @@ def test_nodes_run_as_separate_processes(ros_domain_id, ros_context):
         assert spin_until(executor, lambda: len(listener.health) >= 2, timeout_s=40)
         assert all((h.clogging.level, h.gain_loss.level) == (0, 2) for h in listener.health)
     finally:
+        # One at a time, upstream first: peers leaving while a participant is deleted can deadlock
+        # Fast DDS 2.14 (docs/disturbances.md), which the watchdog ends with status 1. A stop
+        # together is tested by the fleet and the launches.
+        codes = []
         for p in procs:
             p.send_signal(signal.SIGINT)
-        codes = [p.wait(timeout=10) for p in procs]
+            codes.append(p.wait(timeout=10))
         listener.node.destroy_node()
     assert codes == [0, 0, 0]
 
