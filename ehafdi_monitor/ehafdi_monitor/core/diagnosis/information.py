@@ -7,10 +7,15 @@ The sensitivities are those of the noise-free model flying the window's command 
 first value, at the damage the unit is thought to have: what the fault does to the response, not
 what the sensors' own noise excites in the loop (a record is rarely, bit for bit, the reading the
 loop closed on). Information adds over windows, so a fault one window cannot see is seen over many.
+
+Sensitivities, here and in the operational fit, run on a grid twice as coarse as the model's: a
+band-limited command's response converges there to within a few per cent of its sensitivity,
+at half the cost (docs/diagnosis.md §10.2).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -21,8 +26,16 @@ from ehafdi_physics.faults import fault_laws
 from ehafdi_physics.parameters import EhaParameters
 
 FAULTS = ("clogging", "gain_loss")
-SENSITIVITY_STEP = 1e-4       # of each damage fraction: its response is linear well beyond this
+SENSITIVITY_STEP = 1e-3       # of each damage fraction: the response is linear over it, and a difference
+                              # this large rides over the kernel's non-smooth events that a finer one
+                              # reads as information (0.1 pp steps: within 2 % at any grid; 0.01 pp: up to 40 %)
 GATE_SIGMA_PCT = 0.25         # a fault whose bound is wider is withheld: levels 5 pp wide stay nameable
+SENSITIVITY_GRID = 2.0        # the sensitivities' largest step, in the model's own
+
+
+def on_sensitivity_grid(physics: EhaParameters) -> EhaParameters:
+    """The physics with the sensitivities' largest integration step."""
+    return dataclasses.replace(physics, time_step_s=physics.time_step_s * SENSITIVITY_GRID)
 
 
 @dataclass(frozen=True)
@@ -57,6 +70,7 @@ def window_information(physics: EhaParameters, command_m, rate_hz: float, cloggi
     if not (jack_sigma_m > 0.0 and spool_sigma_m > 0.0):
         raise ValueError("the sensors' noise sigmas must be positive: they weigh the information")
     h = SENSITIVITY_STEP
+    physics = on_sensitivity_grid(physics)
     points = ((clogging, gain_loss), (clogging + h, gain_loss), (clogging, gain_loss + h))
     gains = tuple(np.array(g, dtype=float) for g in zip(*(fault_laws(physics, c, g, law) for c, g in points)))
     state = model.initial_state(len(points), float(command[0]))

@@ -14,6 +14,10 @@ and autocorrelation-consistent (Newey-West) estimate from the residual, so that 
 that is not the loop's own reading, whose answer the spool carries correlated over a few
 milliseconds, widens the interval instead of biasing it.
 
+The Gauss-Newton iterations and the sensitivities run on the information's coarser grid; the
+last step is taken from a replay on the model's own grid, so the estimate and the residual are
+the model's, and only the direction and size of the steps come from the coarse grid.
+
 Each fit also keeps its evidence about the unit: the normal equations of the residual at the
 baseline over the damages and the held unknowns. After commissioning, the first healthy
 operational windows add it to the baseline (core.diagnosis.commissioning), which then knows the
@@ -34,6 +38,7 @@ import numpy as np
 from scipy.fft import irfft, next_fast_len, rfft
 
 from ehafdi_monitor.core.diagnosis.fit import RefinementError, unit_at
+from ehafdi_monitor.core.diagnosis.information import on_sensitivity_grid
 from ehafdi_monitor.core.diagnosis.noise import RESOLUTION_FLOOR_M
 from ehafdi_monitor.core.diagnosis.replay import LAG_FLOOR_S, RESPONSE_S, replay_setup, sensor_lag
 from ehafdi_monitor.core.diagnosis.unit import INDEX, UnitModel, bandwidth_hz
@@ -46,7 +51,8 @@ MAX_ITERATIONS = 5
 DIFFERENCE_STEP = 2e-4       # of each damage fraction
 REJACOBIAN_STEP = 2e-3       # a step this large: the Jacobian again where the iterate is now
 TOLERANCE = 1e-5             # damage fraction: the fit has converged below this step
-SIGMA_TOLERANCE = 0.05       # or below this share of the damage's own sigma
+SIGMA_TOLERANCE = 0.25       # or below this share of the damage's own sigma: the coarse grid's residual has
+                             # kinks a few thousandths of a point wide, and the model's own grid takes the last step
 LINEAR_SIGMAS = 3.0          # or within this many sigmas of where a fresh Jacobian was taken: the model
                              # is linear over it (the Jacobian moves by a thousandth), no replay to check
 # The unit's unknowns held at what the monitor knows of them, and their finite-difference steps.
@@ -90,8 +96,8 @@ def held_physics(unit_physics: EhaParameters, deviations: dict, spool_lag_s: flo
 
 
 def _replay(physics: EhaParameters, thetas: np.ndarray, command, feedback, intra: float, rate_hz: float,
-            spool_lag_s: float, law: str) -> tuple[np.ndarray, np.ndarray]:
-    """(model jack, spool reading) rows, one per damage row of thetas, in one kernel call."""
+            spool_lag_s: float, law: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(model jack, spool reading, spool) rows, one per damage row of thetas, in one kernel call."""
     m = len(thetas)
     constants, steps = replay_setup(physics, rate_hz)
     gains = fault_laws(physics, thetas[:, 0], thetas[:, 1], law)
@@ -101,7 +107,7 @@ def _replay(physics: EhaParameters, thetas: np.ndarray, command, feedback, intra
                                              steps, fed, intra, readings=True)
     if spool_lag_s <= LAG_FLOOR_S:      # none, or a lead: the first-order continuation
         reading = sensor_lag(true_spool, spool_lag_s, 1.0 / rate_hz)
-    return jack, reading
+    return jack, reading, true_spool
 
 
 def newey_west(jacobian: np.ndarray, residual: np.ndarray, lags: int) -> np.ndarray:
@@ -145,6 +151,7 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
     intra = float(np.clip(unit.value("intra_sample"), 0.0, 1.5))
     spool_lag, jack_lag = unit.value("spool_lag_s"), unit.value("jack_lag_s")
     physics = held_physics(unit_physics, {}, spool_lag, jack_lag)
+    coarse = on_sensitivity_grid(physics)
     measured = spool[burn_in:]
     theta = np.clip(np.asarray(seed_total, dtype=float), -0.5, 0.9)
     jacobian, inverse, base, iteration = None, None, None, 0
@@ -153,12 +160,12 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
         fresh = jacobian is None
         if fresh:
             rows = np.vstack([theta, theta + [DIFFERENCE_STEP, 0.0], theta + [0.0, DIFFERENCE_STEP]])
-            model_jack, reading = _replay(physics, rows, command, jack, intra, rate_hz, spool_lag, law)
+            _, reading, _ = _replay(coarse, rows, command, jack, intra, rate_hz, spool_lag, law)
             base = reading[0, burn_in:]
             jacobian = ((reading[1:, burn_in:] - base) / DIFFERENCE_STEP).T
             inverse = np.linalg.inv(jacobian.T @ jacobian)
         else:
-            model_jack, reading = _replay(physics, theta[None], command, jack, intra, rate_hz, spool_lag, law)
+            _, reading, _ = _replay(coarse, theta[None], command, jack, intra, rate_hz, spool_lag, law)
             base = reading[0, burn_in:]
         residual = measured - base
         delta = inverse @ (jacobian.T @ residual)
@@ -172,8 +179,15 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
             jacobian = None
     else:
         raise RefinementError(f"the operational fit did not converge in {MAX_ITERATIONS} iterations")
-    # the last step is within the tolerance: the model there is the replay plus its linear move
-    spool_residual = residual - jacobian @ step
+    # the coarse grid's last step is within the tolerance: its model there is the replay plus that
+    # linear move. One step more from the model's own grid, where the estimate is to be.
+    coarse_at = base + jacobian @ step
+    model_jack, reading, true_spool = _replay(physics, theta[None], command, jack, intra, rate_hz, spool_lag, law)
+    residual = measured - reading[0, burn_in:]
+    final = inverse @ (jacobian.T @ residual)
+    theta_fine = np.clip(theta + final, -0.9, 0.95)
+    spool_residual = residual - jacobian @ (theta_fine - theta)
+    iteration += 1
     data_covariance = newey_west(jacobian, spool_residual, int(round(RESPONSE_S * rate_hz)))
     white = sigma_floor ** 2 * inverse
     if np.trace(data_covariance) < np.trace(white):
@@ -185,12 +199,17 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
     columns = []
     for name in held:
         h = HELD_STEPS[name]
-        lag = spool_lag + (h if name == "spool_lag_s" else 0.0)
-        moved = held_physics(unit_physics, {name: h} if name in ("feedback_wire", "amplifier_gain") else {}, lag,
-                             jack_lag)
+        if name == "spool_lag_s":       # a transducer's lag on the spool, out of the loop: no replay
+            period = 1.0 / rate_hz
+            lagged = sensor_lag(true_spool[0], max(spool_lag + h, 0.0), period)
+            columns.append((lagged - sensor_lag(true_spool[0], spool_lag, period))[burn_in:] / h)
+            continue
+        moved = on_sensitivity_grid(held_physics(
+            unit_physics, {name: h} if name in ("feedback_wire", "amplifier_gain") else {}, spool_lag, jack_lag))
         share = intra + (h if name == "intra_sample" else 0.0)
-        _, moved_reading = _replay(moved, theta[None], command, jack, share, rate_hz, lag, law)
-        columns.append((moved_reading[0, burn_in:] - (base + jacobian @ step)) / h)
+        _, moved_reading, _ = _replay(moved, theta[None], command, jack, share, rate_hz, spool_lag, law)
+        columns.append((moved_reading[0, burn_in:] - coarse_at) / h)
+    theta = theta_fine
     covariance_total, cross = data_covariance.copy(), np.zeros((2, 2))
     base_index = [INDEX["clogging"], INDEX["gain_loss"]]
     if held:
@@ -242,7 +261,7 @@ def _refit_flow_gain(physics, theta, command, jack, intra, rate_hz, spool_lag, l
 
     def jack_at(factor):
         moved = changed_parameters(physics, flow_gain_factor=min(max(factor, 0.2), 2.0))
-        model_jack, _ = _replay(moved, theta[None], command, jack, intra, rate_hz, spool_lag, law)
+        model_jack, _, _ = _replay(moved, theta[None], command, jack, intra, rate_hz, spool_lag, law)
         return sensor_lag(model_jack[0], jack_lag, period)[burn_in:]
 
     factor = 1.0 + change

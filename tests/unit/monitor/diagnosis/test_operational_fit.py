@@ -138,3 +138,39 @@ def test_the_third_fault_and_what_the_model_lacks_in_flight(diagnoser):
     for traces in flown("active", 3.0, 40, 8.0, 6.0, leakage_factor=1000.0):
         d = diagnoser.diagnose_operational(traces, unit=unit, damage_since=(0.08, 0.06))
         assert d.verdict == "unknown" and not d.named and "jack" in d.reason
+
+
+def test_the_coarse_sensitivities_and_a_halved_step_move_nothing_the_monitor_can_see(diagnoser, monkeypatch):
+    """The fit's iterations and sensitivities run on a grid twice the model's step, its last step on
+    the model's own: against sensitivities on the model's grid, and against a model of half the
+    step, the estimates move by a few hundredths of their sigma and the sigmas by a few per cent."""
+    import dataclasses
+
+    from ehafdi_monitor.core.diagnosis import information
+
+    unit = known_unit()
+    params, _ = diagnoser.physics_at(None)
+    windows = flown("active", 3.0, 41, 12.0, 8.0) + flown("gentle", 3.0, 42, 12.0, 8.0)
+
+    def fits():
+        out = []
+        for t in windows:
+            d = diagnoser.diagnose_operational(t, unit=unit, damage_since=(0.12, 0.08))
+            fit = d.details["fit"]
+            out.append((fit.clogging, fit.gain_loss, *fit.sigma, d.bound_sigma_pct["clogging"],
+                        d.bound_sigma_pct["gain_loss"]))
+        return np.array(out)
+
+    coarse = fits()
+    with monkeypatch.context() as patch:
+        patch.setattr(information, "SENSITIVITY_GRID", 1.0)
+        fine = fits()
+    patch_params = dataclasses.replace(params, time_step_s=params.time_step_s / 2)
+    monkeypatch.setattr(diagnoser, "physics_at", lambda pressure=None: (patch_params, ""))
+    halved = fits()
+    for other, shift, width in ((fine, 0.02, 0.02), (halved, 0.05, 0.05)):
+        moved = np.abs(coarse[:, :2] - other[:, :2]) / other[:, 2:4]
+        print(f"estimates moved by at most {np.max(moved):.4f} sigma; sigmas and bounds by "
+              f"{np.max(np.abs(coarse[:, 2:] / other[:, 2:] - 1.0)):.4f}")
+        assert np.max(moved) < shift, moved
+        assert np.max(np.abs(coarse[:, 2:] / other[:, 2:] - 1.0)) < width
