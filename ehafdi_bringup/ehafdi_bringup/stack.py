@@ -247,7 +247,11 @@ def main(argv=None) -> int:
         if rclpy.ok():
             nodes[2].finish_evidence(executor)   # its last file, with the feature node's blocks
         for node in nodes:
-            node.destroy_node()
+            try:
+                node.destroy_node()
+            except Exception as error:  # noqa: BLE001 - the others are destroyed all the same
+                print(f"ehafdi-stack: clean-up of {type(node).__name__}: {type(error).__name__}: {error}",
+                      file=sys.stderr)
         rclpy.try_shutdown()
     return 0
 

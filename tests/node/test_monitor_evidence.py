@@ -246,3 +246,20 @@ def test_the_file_collected_when_the_stack_stops_still_gets_its_blocks(ros_conte
     (path,) = evidence_files(folder)
     assert metadata(path)["ehafdi_evidence"]["sensor_blocks"] == "complete"
     assert any(topic == "/eha/jack_position" for topic, _, _ in decoded_messages(path))
+
+
+def test_a_file_being_collected_when_a_signal_stops_the_node_is_written_without_its_blocks(
+        ros_context, model_path, tmp_path, windows):
+    """Ctrl-C shuts the context down before the nodes are destroyed: the monitor's destroy_node
+    still writes the file it was collecting, says why it has no blocks, and raises nothing."""
+    h = Harness(ros_context, model_path, history_dir=str(tmp_path), evidence_dir=str(tmp_path / "evidence"),
+                auto_commission=False, evidence_post_s=30.0, confirmation_windows=1, confirmation_votes=1)
+    for k, item in enumerate(windows):          # healthy, then 12 % clogging: an alarm, its file collecting
+        h.send(features_message(item, k))
+        assert spin_until(h.executor, lambda: len(h.health) == k + 1)
+    assert h.monitor._recorder.pending is not None and not evidence_files(tmp_path / "evidence")
+    h.executor.shutdown()
+    ros_context.shutdown()                      # what rclpy's SIGINT handler does
+    h.monitor.destroy_node()
+    (path,) = evidence_files(tmp_path / "evidence")
+    assert "stopping" in metadata(path)["ehafdi_evidence"]["sensor_blocks"]

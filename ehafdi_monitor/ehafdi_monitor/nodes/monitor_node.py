@@ -422,7 +422,14 @@ class MonitorNode(Node):
                                      if unit.commissioned and unit.baseline_time_s == unit.baseline_time_s else None)
         job = EvidenceJob(path, span, messages, before, metadata, self.evidence, file_prefix(self.actuator or "eha"),
                           self._ring.latched)
-        if not self._blocks_client.service_is_ready():
+        if not self.context.ok():       # a signal shut the context down: no service can be asked
+            return path if self._with_blocks(job, None, "the monitor was stopping and could not ask the "
+                                                        "feature node") else ""
+        try:
+            ready = self._blocks_client.service_is_ready()
+        except Exception:  # noqa: BLE001 - RCLError: the context a signal shut down during the call
+            ready = False
+        if not ready:
             return path if self._with_blocks(job, None, f"no feature node answers on "
                                                         f"{self._blocks_service}") else ""
         if stopping:
