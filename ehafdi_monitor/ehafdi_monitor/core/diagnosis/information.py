@@ -10,7 +10,7 @@ loop closed on). Information adds over windows, so a fault one window cannot see
 
 Sensitivities, here and in the operational fit, run on a grid twice as coarse as the model's: a
 band-limited command's response converges there to within a few per cent of its sensitivity,
-at half the cost (docs/diagnosis.md §10.2).
+at half the cost (docs/diagnosis.md §10).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ SENSITIVITY_STEP = 1e-3       # of each damage fraction: the response is linear 
                               # this large rides over the kernel's non-smooth events that a finer one
                               # reads as information (0.1 pp steps: within 2 % at any grid; 0.01 pp: up to 40 %)
 GATE_SIGMA_PCT = 0.25         # a fault whose bound is wider is withheld: levels 5 pp wide stay nameable
-SENSITIVITY_GRID = 2.0        # the sensitivities' largest step, in the model's own
+SENSITIVITY_GRID = 2.0        # the sensitivities' largest integration step, in units of the model's
 
 
 def on_sensitivity_grid(physics: EhaParameters) -> EhaParameters:
