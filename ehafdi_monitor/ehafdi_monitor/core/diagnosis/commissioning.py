@@ -3,8 +3,9 @@
 Each window, diagnosed against the tolerance prior, gives the unit's identifiable parameters
 (core.diagnosis.unit: its own first-stage deviations, feedback wire, transducer lags, loop gain
 and type, main-stage flow gain) with their covariance. Their information adds up over windows:
-the baseline is the Gaussian product of the windows' likelihoods (each window's posterior with
-the prior taken out again) and the prior once. Afterwards the monitor diagnoses the unit
+the baseline is the Gaussian product of the windows' likelihoods (what each window's samples
+say, or its posterior with the prior taken out again) and the prior once, each window's first
+stage fitted again about the baseline until it settles. Afterwards the monitor diagnoses the unit
 against this baseline, and publishes damage as the change since it.
 
 Operational windows (any command) see the unit's constant deviations as a constant offset of
@@ -23,16 +24,25 @@ from __future__ import annotations
 import dataclasses
 import math
 import statistics
-from dataclasses import dataclass
-from typing import Sequence
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
 
 import numpy as np
 
 from ehafdi_monitor.core.cascade.cascade import LEVEL_BOUNDARIES_PCT
+from ehafdi_monitor.core.diagnosis.fit import RefinementError
 from ehafdi_monitor.core.diagnosis.levels import Z95
 from ehafdi_monitor.core.diagnosis.unit import INDEX, PARAMETERS, UnitModel
 
 COMMISSION_WINDOWS = 20
+# Each window's samples are linearised where that window's own fit ended, and step tests barely
+# tell the feedback wire from gain loss: along that ridge the windows' linearisations differ, and
+# their product is off it. The windows are fitted again about the baseline, until it moves less
+# than this share of its sigmas: the refits' own jitter, since the samples a window's fit takes
+# (up to the current's leaving saturation) move with the unit's physics.
+RELINEARISATION_PASSES = 3
+RELINEARISATION_TOLERANCE = 0.25
+FIRST_STAGE = [INDEX[name] for name in ("clogging", "gain_loss", "feedback_wire", "spool_lag_s")]
 
 
 class CommissioningError(ValueError):
@@ -49,6 +59,12 @@ class WindowEstimate:
     jack_noise_m: float
     spool_noise_m: float
     reading_excess_m2: float = math.nan     # the rest's wobble beyond the spool noise, as sigma_r^2
+    # The first-stage unknowns (the first len(information) names): what the samples alone say of
+    # them, where the window was fitted (core.diagnosis.fit.Refinement.unit_information); None:
+    # the posterior less its prior stands for it.
+    information: np.ndarray | None = None
+    weighted: np.ndarray | None = None
+    refit: Callable | None = field(default=None, compare=False)   # unit -> the window's first-stage fit about it
 
     @classmethod
     def of_diagnosis(cls, diagnosis) -> "WindowEstimate":
@@ -70,7 +86,24 @@ class WindowEstimate:
             covariance[at:at + block.shape[0], at:at + block.shape[0]] = block
             at += block.shape[0]
         return cls(tuple(names), np.array(estimate), covariance, diagnosis.jack_noise_m, diagnosis.spool_noise_m,
-                   fit.reading_excess_m2)
+                   fit.reading_excess_m2, fit.unit_information, fit.unit_weighted, diagnosis.details.get("refit"))
+
+    def about(self, unit: UnitModel) -> "WindowEstimate":
+        """The window's first stage fitted again with the unit as its prior, so that its samples
+        are linearised where the unit is; itself where it cannot be fitted again."""
+        if self.refit is None or self.information is None:
+            return self
+        try:
+            fit = self.refit(unit=unit)
+        except RefinementError:
+            return self
+        first = len(self.information)
+        if tuple(fit.unit_names) != self.names[:first]:
+            return self             # another unknown fixed or freed: not the same window's view
+        estimate, covariance = self.estimate.copy(), self.covariance.copy()
+        estimate[:first], covariance[:first, :first] = fit.unit_estimate, fit.unit_covariance
+        return dataclasses.replace(self, estimate=estimate, covariance=covariance,
+                                   information=fit.unit_information, weighted=fit.unit_weighted)
 
 
 def combine(windows: Sequence[WindowEstimate], prior: UnitModel) -> tuple[np.ndarray, np.ndarray]:
@@ -82,11 +115,17 @@ def combine(windows: Sequence[WindowEstimate], prior: UnitModel) -> tuple[np.nda
     prior_precision[np.ix_(known, known)] = np.linalg.inv(prior.covariance[np.ix_(known, known)])
     information, weighted = prior_precision.copy(), prior_precision @ prior.mean
     for window in windows:
-        index = [INDEX[name] for name in window.names]
-        own = np.linalg.pinv(window.covariance)              # the window's posterior precision
-        p = prior_precision[np.ix_(index, index)]
-        information[np.ix_(index, index)] += own - p
-        weighted[index] += own @ window.estimate - p @ prior.mean[index]
+        first = 0 if window.information is None else len(window.information)
+        if first:        # the samples' own information where they were fitted
+            index = [INDEX[name] for name in window.names[:first]]
+            information[np.ix_(index, index)] += window.information
+            weighted[index] += window.weighted
+        if len(window.names) > first:     # the late block: its posterior with the prior taken out
+            index = [INDEX[name] for name in window.names[first:]]
+            own = np.linalg.pinv(window.covariance[first:, first:])
+            p = prior_precision[np.ix_(index, index)]
+            information[np.ix_(index, index)] += own - p
+            weighted[index] += own @ window.estimate[first:] - p @ prior.mean[index]
     # a parameter no window saw and the prior does not bound (the damages at commissioning
     # when no window was fitted) keeps no information: refuse rather than invent it
     seen = np.diag(information) > 0.0
@@ -181,12 +220,21 @@ def commission(windows: Sequence[WindowEstimate], prior: UnitModel, serial: str,
     if not windows:
         raise CommissioningError("no window to commission on")
     mean, covariance = combine(windows, prior)
+    error = reading_error(windows)
+    for _ in range(RELINEARISATION_PASSES):
+        about = UnitModel(serial, mean, covariance)   # as pass one: each window tells its own reading error
+        windows = [w.about(about) for w in windows]
+        moved_mean, covariance = combine(windows, prior)
+        moved = np.abs(moved_mean - mean)[FIRST_STAGE] / np.sqrt(np.diag(covariance)[FIRST_STAGE])
+        mean = moved_mean
+        if float(np.max(moved)) < RELINEARISATION_TOLERANCE:
+            break
     jack = [w.jack_noise_m for w in windows if math.isfinite(w.jack_noise_m)]
     spool = [w.spool_noise_m for w in windows if math.isfinite(w.spool_noise_m)]
     return UnitModel(serial, mean, covariance, commissioned=True, since=since, windows=len(windows),
                      model_id=model_id, jack_noise_m=statistics.median(jack) if jack else float("nan"),
                      spool_noise_m=statistics.median(spool) if spool else float("nan"),
-                     reading_error_m=reading_error(windows))
+                     reading_error_m=error)
 
 
 MIN_OPERATIONAL_WINDOWS = 5   # healthy operational windows the baseline needs to learn from them

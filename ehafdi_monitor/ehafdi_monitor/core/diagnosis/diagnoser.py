@@ -18,6 +18,7 @@ and its novelty test; a fault the window cannot tell is withheld, never guessed.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass, field
@@ -300,12 +301,13 @@ class Diagnoser:
         n_pre = int(traces.pre_step_samples)
         jack_seen, spool_seen = traces.observed()
         jack_sigma = jack_noise(jack_seen, n_pre, traces.sample_period_s)
+        refit = functools.partial(refine, traces.jack_m, spool_seen, n_pre, jack_observed_m=jack_seen,
+                                  jack_sigma_m=jack_sigma, step_from_m=traces.step_from_m, step_m=traces.step_m,
+                                  sample_period_s=traces.sample_period_s,
+                                  seed=(paper.clogging_pct / 100.0, paper.gain_loss_pct / 100.0), params=params,
+                                  config=self.refinement)
         try:
-            fit = refine(traces.jack_m, spool_seen, n_pre, jack_observed_m=jack_seen, jack_sigma_m=jack_sigma,
-                         step_from_m=traces.step_from_m,
-                         step_m=traces.step_m, sample_period_s=traces.sample_period_s,
-                         seed=(paper.clogging_pct / 100.0, paper.gain_loss_pct / 100.0),
-                         params=params, unit=unit, config=self.refinement)
+            fit = refit(unit=unit)
         except RefinementError as error:
             return Diagnosis("invalid", f"refinement: {error}", topology=paper.topology,
                              jack_noise_m=jack_sigma)
@@ -355,7 +357,7 @@ class Diagnoser:
                                   "residual_ratios": novelty.ratios, "outside": novelty.outside,
                                   "unit_estimates": {**fit.nuisance, **late},
                                   "total_damage": fit.total_damage, "reading_error_m": fit.reading_error_m,
-                                  "fit": fit, "late": novelty.late,
+                                  "fit": fit, "late": novelty.late, "refit": refit,
                                   "fits_outside_prior": fits_outside_prior and verdict == "unknown"})
 
     def diagnose_operational(self, traces: OperationalTraces, supply_pressure_pa: float | None = None,

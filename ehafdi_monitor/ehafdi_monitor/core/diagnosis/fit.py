@@ -124,6 +124,11 @@ class Refinement:
     unit_names: tuple = ()
     unit_estimate: np.ndarray = field(default_factory=lambda: np.zeros(0))
     unit_covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    # What the window's samples alone say of those unknowns, linearised where it was fitted: their
+    # information (the unit's priors taken out, the window's own unknowns marginalised) and that
+    # information times the samples' own estimate. Windows fitted about one point add up exactly.
+    unit_information: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    unit_weighted: np.ndarray = field(default_factory=lambda: np.zeros(0))
     horizon: dict = field(default_factory=dict, compare=False)   # the replay, for the late fit
 
     @property
@@ -411,6 +416,10 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
     jack_residual = jack_seen[burn_in:n_horizon] - model_jack[burn_in:]
     rest = jack_residual[:n_pre - burn_in]
     jack_residual = jack_residual - np.mean(rest[np.isfinite(rest)])
+    information, weighted = _samples_information(theta[:2 + n_nuisance], inverse_normal[:2 + n_nuisance,
+                                                                                    :2 + n_nuisance],
+                                                 active, column, prior_mean, prior_sigma, plateau_sigma,
+                                                 residual_sigma)
     clogging, gain_loss, covariance, nuisance = _since_commissioning(theta, covariance_all[:2 + n_nuisance,
                                                                                                    :2 + n_nuisance],
                                                                      active, column, prior_mean, prior_sigma, unit)
@@ -433,7 +442,8 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
                       reading_error_m=reading_error, reading_excess_m2=excess / energy if rest.size else math.nan,
                       settled=settled, unit_names=("clogging", "gain_loss", *active),
                       unit_estimate=theta[:2 + n_nuisance].copy(),
-                      unit_covariance=covariance_all[:2 + n_nuisance, :2 + n_nuisance].copy(), horizon=horizon)
+                      unit_covariance=covariance_all[:2 + n_nuisance, :2 + n_nuisance].copy(),
+                      unit_information=information, unit_weighted=weighted, horizon=horizon)
 
 
 @functools.lru_cache(maxsize=256)
@@ -500,6 +510,23 @@ def _state_sigma(reading_error: float, physics: EhaParameters, rate_hz: float, i
 
 def _state_offsets(theta, layout: _Layout, state_free: bool) -> tuple:
     return (float(theta[layout.state]), float(theta[layout.state + 1])) if state_free else (0.0, 0.0)
+
+
+def _samples_information(theta, inverse_normal, active, column, prior_mean, prior_sigma, plateau_sigma,
+                         residual_sigma) -> tuple[np.ndarray, np.ndarray]:
+    """The samples' information about the unit unknowns theta (damages, active nuisance) and that
+    times their own estimate, from the fit's normal matrix at its optimum: its marginal over them
+    less the prior rows the fit gave them (in the fit's units: spool sigma over prior sigma,
+    squared); the optimum is where the samples' pull balances the priors'."""
+    prior = np.zeros((theta.size, theta.size))
+    mean = np.zeros(theta.size)
+    for name in active:
+        k = column[name]
+        prior[k, k] = (plateau_sigma / prior_sigma[name]) ** 2
+        mean[k] = prior_mean[name]
+    marginal = np.linalg.inv(inverse_normal)
+    information = (0.5 * (marginal + marginal.T) - prior) / residual_sigma ** 2
+    return information, information @ theta + prior @ (theta - mean) / residual_sigma ** 2
 
 
 _CONDITIONALS: dict = {}
