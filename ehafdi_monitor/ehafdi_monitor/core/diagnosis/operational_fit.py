@@ -154,7 +154,7 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
     coarse = on_sensitivity_grid(physics)
     measured = spool[burn_in:]
     theta = np.clip(np.asarray(seed_total, dtype=float), -0.5, 0.9)
-    jacobian, inverse, base, iteration = None, None, None, 0
+    jacobian, inverse, base, iteration, step, damping = None, None, None, 0, None, 1.0
     sigma_floor = max(spool_sigma_m, RESOLUTION_FLOOR_M)
     for iteration in range(1, MAX_ITERATIONS + 1):
         fresh = jacobian is None
@@ -170,7 +170,11 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
         residual = measured - base
         delta = inverse @ (jacobian.T @ residual)
         sigma = sigma_floor * np.sqrt(np.diag(inverse))
-        theta_new = np.clip(theta + delta, -0.9, 0.95)   # a damage below the unit's own reads negative: unbiased
+        # a step that turns back on the last one without shrinking cycles across a kink of the
+        # coarse grid's residual: halve the steps from then on
+        if step is not None and float(delta @ step) < 0.0 and np.max(np.abs(delta)) > 0.5 * np.max(np.abs(step)):
+            damping *= 0.5
+        theta_new = np.clip(theta + damping * delta, -0.9, 0.95)   # a damage below the unit's own reads negative: unbiased
         step = theta_new - theta
         theta = theta_new
         if np.all(np.abs(step) < np.maximum(TOLERANCE, (LINEAR_SIGMAS if fresh else SIGMA_TOLERANCE) * sigma)):
