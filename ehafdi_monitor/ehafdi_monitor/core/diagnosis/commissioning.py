@@ -222,7 +222,7 @@ def commission(windows: Sequence[WindowEstimate], prior: UnitModel, serial: str,
     mean, covariance = combine(windows, prior)
     error = reading_error(windows)
     for _ in range(RELINEARISATION_PASSES):
-        about = UnitModel(serial, mean, covariance)   # as pass one: each window tells its own reading error
+        about = UnitModel(serial, mean, covariance, commissioned=True, reading_error_m=error)
         windows = [w.about(about) for w in windows]
         moved_mean, covariance = combine(windows, prior)
         moved = np.abs(moved_mean - mean)[FIRST_STAGE] / np.sqrt(np.diag(covariance)[FIRST_STAGE])
