@@ -33,12 +33,18 @@ def current_health(observer, after):
     return [m for m in observer.health_after(after) if m.current]
 
 
-def wait_current(observer, processes, timeout_s=30.0):
+# A restarted process loads rclpy, numba's kernels and the model as a first start does, and on a
+# CI machine after a thousand tests that once took over 30 s: a restart gets a first start's time.
+START_WITHIN_S = 60.0
+
+
+def wait_current(observer, processes, timeout_s=START_WITHIN_S):
     """Until a current health arrives and the status is OK; the time it took."""
     start = time.monotonic()
     ok = observer.spin_until(lambda: current_health(observer, start) and observer.level(HEALTH, start) == OK,
                              timeout_s)
-    assert ok, (observer.values(HEALTH), [p.stderr_tail(600) for p in processes])
+    assert ok, (observer.values(HEALTH), observer.values(SENSOR_INPUT),
+                {p.name: (p.alive(), p.stderr_tail(1500)) for p in processes})
     return time.monotonic() - start
 
 
@@ -66,7 +72,7 @@ def test_kill_9_of_each_node_gives_stale_and_a_restart_recovers(ros_context, tmp
     observer = Observer(ros_context, name="kill_observer")
     timings = {}
     try:
-        timings["start"] = wait_current(observer, processes, 60)
+        timings["start"] = wait_current(observer, processes)
 
         # the feature node dies: no more windows, the health goes stale and says so
         feature.kill9()
