@@ -728,11 +728,13 @@ def warm_up() -> None:
 
 
 def replay(state, gains, constants, command, steps, jack_record, intra_sample=1.0, readings: bool = False):
-    """advance() with jack_feedback_m, its set-up precomputed, for cases that share one row of
-    constants: a monitor replays each window through the model several times.
+    """advance() with jack_feedback_m, its set-up precomputed: a monitor replays each window
+    through the model several times.
 
     command and jack_record are (n_cases, n_samples) float arrays, C-contiguous; gains one
-    array per gain of n_cases; constants and steps from kernel_setup; intra_sample (per case or
+    array per gain of n_cases; constants and steps from kernel_setup, one row for every case or
+    one per case (sharing the time step; the cases then run one after another, since the
+    lockstep kernel's speed rests on one row's constants); intra_sample (per case or
     scalar) the share of the jack's motion within a sample that the loop sees (1 analog, 0 a
     digital loop). Returns (jack, spool) positions, and with readings also the spool
     transducer's reading (its low-pass of the constants)."""
@@ -740,7 +742,7 @@ def replay(state, gains, constants, command, steps, jack_record, intra_sample=1.
     jack, spool, spool_speed, feedback, spool_read = (np.empty((n_cases, n)) for _ in range(5))
     share = np.ascontiguousarray(np.broadcast_to(np.asarray(intra_sample, dtype=float), (n_cases,)))
     kernel = (_integrate if n_cases >= PARALLEL_FROM_CASES else
-              _integrate_lockstep if n_cases > 1 else _integrate_serial)
+              _integrate_lockstep if n_cases > 1 and constants.shape[0] == 1 else _integrate_serial)
     kernel(state, gains[0], gains[1], gains[2], gains[3], constants, command, jack_record, _NO_NOISE,
            steps, jack, spool, spool_speed, REPLAY, share, np.zeros(n_cases), feedback, spool_read)
     return (jack, spool, spool_read) if readings else (jack, spool)

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ehafdi_monitor.core.diagnosis.fit import Refinement
-from ehafdi_monitor.core.diagnosis.replay import LAG_FLOOR_S, replay_window, sensor_lag
+from ehafdi_monitor.core.diagnosis.replay import LAG_FLOOR_S, replay_variants, sensor_lag
 from ehafdi_monitor.core.diagnosis.unit import UnitModel, bandwidth_hz
 from ehafdi_physics.parameters import PHYSICAL_CHANGES, changed_parameters
 
@@ -68,21 +68,25 @@ LATE_ITERATIONS = 4      # Gauss-Newton steps at most; one is enough within the 
 LATE_RESTEP = 10.0       # a step this many finite-difference steps long is linearised again
 
 
-def _late_replay(h: dict, point: dict, mean: dict, period: float):
-    """The horizon replay at a point of the late unknowns: (jack reading, spool reading)."""
-    physics, intra = h["physics"], min(max(point.get("intra_sample", mean["intra_sample"]), 0.0), 1.0)
-    factors = {change: math.exp(point[name] - mean[name]) for name, change in
-               (("amplifier_gain", "amplifier_gain_factor"), ("flow_gain", "flow_gain_factor")) if name in point}
-    if factors:     # a diverging iterate (a window far from the model) is held within each change's range
-        physics = changed_parameters(physics, **{k: min(max(v, PHYSICAL_CHANGES[k].low), PHYSICAL_CHANGES[k].high)
-                                                 for k, v in factors.items()})
-    lag = point.get("jack_lag_s", mean["jack_lag_s"])
-    physics = dataclasses.replace(physics, jack_sensor_bandwidth_hz=bandwidth_hz(lag))
-    jack, spool = replay_window(physics, h["gains"], h["command"], h["feedback"], h["n_pre"], h["state"], intra,
-                                h["rate_hz"])
+def _late_replays(h: dict, points: list, mean: dict, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """The horizon replayed at points of the late unknowns, in one kernel call: (jack reading,
+    spool reading) rows, one per point."""
+    variants, lags = [], []
+    for point in points:
+        physics, intra = h["physics"], min(max(point.get("intra_sample", mean["intra_sample"]), 0.0), 1.0)
+        factors = {change: math.exp(point[name] - mean[name]) for name, change in
+                   (("amplifier_gain", "amplifier_gain_factor"), ("flow_gain", "flow_gain_factor")) if name in point}
+        if factors:     # a diverging iterate (a window far from the model) is held within each change's range
+            physics = changed_parameters(physics, **{k: min(max(v, PHYSICAL_CHANGES[k].low), PHYSICAL_CHANGES[k].high)
+                                                     for k, v in factors.items()})
+        lag = point.get("jack_lag_s", mean["jack_lag_s"])
+        variants.append((dataclasses.replace(physics, jack_sensor_bandwidth_hz=bandwidth_hz(lag)), intra))
+        lags.append(lag)
+    jack, spool = replay_variants(variants, h["gains"], h["command"], h["feedback"], h["n_pre"], h["state"],
+                                  h["rate_hz"])
     if h["spool_lag_s"] <= LAG_FLOOR_S:    # none or a lead, which the kernel's low-pass is not
         spool = sensor_lag(spool, h["spool_lag_s"], period)
-    return sensor_lag(jack, lag, period), spool
+    return np.stack([sensor_lag(row, lag, period) for row, lag in zip(jack, lags)]), spool
 
 
 def late_fit(fit: Refinement, unit: UnitModel | None, jack_sigma_m: float, free: tuple = ()) -> LateFit:
@@ -129,15 +133,24 @@ def late_fit(fit: Refinement, unit: UnitModel | None, jack_sigma_m: float, free:
         prior[row, k] = 1.0 / sigma[active[k]]
     delta = np.zeros(len(active) + 1)
     covariance = np.zeros((len(active) + 1,) * 2)
+    relinearised = False
     for iteration in range(LATE_ITERATIONS if active else 1):
-        columns = []
+        moves, steps = [], []
         for name in active:
             step = LATE_STEPS[name]
             moved = dict(point)
             if name == "intra_sample" and point[name] + step > 1.0:   # a share within [0, 1]: step down
                 step = -step
             moved[name] = point[name] + step
-            columns.append((predicted(*_late_replay(h, moved, mean, period)) - base) / step)
+            moves.append(moved)
+            steps.append(step)
+        # the point itself too when linearised again about a new one: one kernel call per iteration
+        jacks, spools = _late_replays(h, ([point] if relinearised else []) + moves, mean, period) if active \
+            else ((), ())
+        replays = [predicted(j, s) for j, s in zip(jacks, spools)]
+        if relinearised:
+            base = replays.pop(0)
+        columns = [(replayed - base) / step for replayed, step in zip(replays, steps)]
         design = np.column_stack(columns + [offset])
         # prior rows: (point + d - mean) / sigma = 0 for each unknown that has a prior
         target = np.array([(mean[active[k]] - point[active[k]]) / sigma[active[k]] for k in keep])
@@ -150,7 +163,7 @@ def late_fit(fit: Refinement, unit: UnitModel | None, jack_sigma_m: float, free:
             point[name] += float(delta[k])
         if not long_step or iteration == LATE_ITERATIONS - 1:
             break
-        base = predicted(*_late_replay(h, point, mean, period))     # linearised again about the new point
+        relinearised = True     # about the new point, whose replay comes with the next columns
         delta = np.zeros(len(active) + 1)
     corrected = measured - base - design @ delta
     estimates = {name: (point[name], float(math.sqrt(covariance[k, k])), mean[name], sigma[name])

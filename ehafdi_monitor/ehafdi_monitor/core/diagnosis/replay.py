@@ -156,21 +156,35 @@ def lost_feedback_sensitivity(params: EhaParameters, gains, command, jack_replay
     return np.sum(answers ** 2, axis=0)
 
 
-def replay_window(physics: EhaParameters, gains, command, feedback, n_pre: int, state_offsets, intra_sample: float,
-                  rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """(jack, spool reading) of one replay of a window from rest: the loop closed on `feedback`,
-    the step-instant state moved by state_offsets (spool, flapper); the reading is the spool
-    through the physics' transducer low-pass."""
-    jack, reading = replay_rows(physics, gains, command, np.asarray(feedback, dtype=float)[None], n_pre,
-                                state_offsets, intra_sample, rate_hz)
-    return jack[0], reading[0]
-
-
 def replay_rows(physics: EhaParameters, gains, command, feedback, n_pre: int, state_offsets, intra_sample: float,
                 rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """replay_window for rows of feedback (rows, n) in one kernel call: (jack, spool reading) rows."""
+    """Replays of a window from rest, one per row of feedback (rows, n), in one kernel call: (jack,
+    spool reading) rows. The loop closes on the row, the step-instant state is moved by
+    state_offsets (spool, flapper), and the reading is the spool through the physics' transducer
+    low-pass."""
     constants, steps = replay_setup(physics, rate_hz)
-    feedback = np.ascontiguousarray(feedback, dtype=float)
+    return _replay(constants, steps, gains, command, np.ascontiguousarray(feedback, dtype=float), n_pre,
+                   state_offsets, intra_sample)
+
+
+def replay_variants(variants, gains, command, feedback, n_pre: int, state_offsets,
+                    rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """replay_rows of one feedback record under several (physics, intra_sample) variants, in one
+    kernel call with a row of constants each: (jack, spool reading) rows, one per variant. The
+    variants must share their time step (a late fit's finite differences do)."""
+    setups = [replay_setup(physics, rate_hz) for physics, _ in variants]
+    steps = setups[0][1]
+    if any(s != steps for _, s in setups):
+        raise ValueError("the variants of a replay must share their time step")
+    constants = np.vstack([c for c, _ in setups])
+    feedback = np.ascontiguousarray(np.broadcast_to(np.asarray(feedback, dtype=float),
+                                                    (len(variants), np.size(feedback))))
+    return _replay(constants, steps, gains, command, feedback, n_pre, state_offsets,
+                   np.array([share for _, share in variants], dtype=float))
+
+
+def _replay(constants, steps, gains, command, feedback, n_pre: int, state_offsets, intra_sample):
+    """One window replayed from rest on rows of feedback with these kernel constants (one row or one per row)."""
     m = feedback.shape[0]
     gains = tuple(np.broadcast_to(np.atleast_1d(np.asarray(g, dtype=float)), (m,)).copy() for g in gains)
     command = np.ascontiguousarray(np.broadcast_to(np.asarray(command, dtype=float), feedback.shape))
