@@ -396,8 +396,16 @@ class Diagnoser:
         # what the model leaves, over what the sensors' noise (and a jack record that is not the
         # loop's own reading, as commissioning measured it) would leave
         answer = unit.reading_error_m ** 2 * float(np.sum(rest_response(unit.physics(params), rate_hz) ** 2))
-        ratios = {"spool_fit": float(np.mean(fit.spool_residual_m ** 2)) / (spool_sigma ** 2 + answer),
-                  "jack": float(np.mean(fit.jack_flow_residual_m ** 2)) / jack_sigma ** 2}
+        def judged(spool_residual, jack_residual) -> dict:
+            return {"spool_fit": float(np.mean(spool_residual ** 2)) / (spool_sigma ** 2 + answer),
+                    "jack": float(np.mean(jack_residual ** 2)) / jack_sigma ** 2}
+
+        ratios = judged(fit.spool_residual_m, fit.jack_flow_residual_m)
+        # a window the model fits at the unit's mean needs no other point; one it does not is judged
+        # at the nearest the monitor knows of the unit (its held unknowns fitted within their prior)
+        held_fitted = not max(ratios.values()) <= self.novelty_threshold and fit.held_fitted is not None
+        if held_fitted:
+            ratios = judged(*fit.held_fitted())
         statistic = max(ratios.values())
         estimate, sigma = np.array([fit.clogging, fit.gain_loss]) * 100.0, fit.sigma * 100.0
         faults = {name: None if name in withheld else
@@ -429,6 +437,7 @@ class Diagnoser:
                          supply_pressure_pa=float("nan") if supply_pressure_pa is None else float(supply_pressure_pa),
                          # a withheld fault's estimate names no level, but its information adds up in the trend
                          **noise, details={"estimate_pct": estimate, "residual_ratios": ratios,
+                                           "held_fitted": held_fitted,
                                            "withheld_estimates": {name: (float(estimate[k]), float(sigma[k]))
                                                                   for k, name in enumerate(FAULTS) if name in withheld},
                                            "total_damage": fit.total_damage, "fit": fit,

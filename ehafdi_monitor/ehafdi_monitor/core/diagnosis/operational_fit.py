@@ -31,8 +31,10 @@ model.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.fft import irfft, next_fast_len, rfft
@@ -80,6 +82,9 @@ class OperationalFit:
     jack_flow_residual_m: np.ndarray   # the jack residual with that change fitted too
     iterations: int
     samples: int
+    # () -> the (spool, jack) residuals with the held unknowns also fitted, within what the monitor
+    # knows of them (a unit within its tolerances is this model, and leaves noise); one more replay
+    held_fitted: Callable | None = field(default=None, compare=False)
 
     @property
     def sigma(self) -> np.ndarray:
@@ -152,6 +157,7 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
     spool_lag, jack_lag = unit.value("spool_lag_s"), unit.value("jack_lag_s")
     physics = held_physics(unit_physics, {}, spool_lag, jack_lag)
     coarse = on_sensitivity_grid(physics)
+    period = 1.0 / rate_hz
     measured = spool[burn_in:]
     theta = np.clip(np.asarray(seed_total, dtype=float), -0.5, 0.9)
     jacobian, inverse, base, iteration, step, damping = None, None, None, 0, None, 1.0
@@ -200,19 +206,24 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
     # every held unknown's column, however well the unit knows it: the evidence a healthy window
     # gives the baseline's refinement is over all of them (the step baseline is its prior)
     held = list(HELD)
-    columns = []
+    columns, moved_jacks = [], []
     for name in held:
         h = HELD_STEPS[name]
         if name == "spool_lag_s":       # a transducer's lag on the spool, out of the loop: no replay
-            period = 1.0 / rate_hz
             lagged = sensor_lag(true_spool[0], max(spool_lag + h, 0.0), period)
             columns.append((lagged - sensor_lag(true_spool[0], spool_lag, period))[burn_in:] / h)
+            moved_jacks.append(None)        # nor does it move the jack
             continue
         moved = on_sensitivity_grid(held_physics(
             unit_physics, {name: h} if name in ("feedback_wire", "amplifier_gain") else {}, spool_lag, jack_lag))
         share = intra + (h if name == "intra_sample" else 0.0)
-        _, moved_reading, _ = _replay(moved, theta[None], command, jack, share, rate_hz, spool_lag, law)
+        moved_jack, moved_reading, _ = _replay(moved, theta[None], command, jack, share, rate_hz, spool_lag, law)
         columns.append((moved_reading[0, burn_in:] - coarse_at) / h)
+        moved_jacks.append(sensor_lag(moved_jack[0], jack_lag, period)[burn_in:])
+    # the jack's differences need its replay where the moved ones are: the friction's stick and slip
+    # make it too rough in the damages for a linear move (it can be 0.4 um off, 2 mm per unit moved)
+    coarse_jack = functools.partial(_lagged_jack, coarse, theta, command, jack, intra, rate_hz, spool_lag, law,
+                                    jack_lag, burn_in)
     theta = theta_fine
     covariance_total, cross = data_covariance.copy(), np.zeros((2, 2))
     base_index = [INDEX["clogging"], INDEX["gain_loss"]]
@@ -235,9 +246,45 @@ def fit_operational(command_m, jack_m, spool_m, sample_period_s: float, *, param
     if float(np.mean(jack_flow ** 2)) > jack_threshold * max(jack_sigma_m, RESOLUTION_FLOOR_M) ** 2:
         flow, flow_sigma, jack_flow = _refit_flow_gain(physics, theta, command, jack, intra, rate_hz, spool_lag, law,
                                                        burn_in, jack_lag, flow, jack_sigma_m)
+    held_fitted = functools.partial(_novelty_residuals, coarse_jack, moved_jacks, [HELD_STEPS[n] for n in held],
+                                    np.column_stack(columns), unit.covariance[np.ix_(held_index, held_index)],
+                                    spool_residual, jack_flow, jack[burn_in:] - jack_residual, sigma_floor)
     return OperationalFit(float(since[0]), float(since[1]), covariance, data_covariance, evidence,
                           (float(theta[0]), float(theta[1])), spool_residual, jack_residual, flow, flow_sigma,
-                          jack_flow, iteration, int(measured.size))
+                          jack_flow, iteration, int(measured.size), held_fitted)
+
+
+def _lagged_jack(physics, theta, command, feedback, intra, rate_hz, spool_lag, law, jack_lag, burn_in) -> np.ndarray:
+    """The replayed jack at these damages, as its transducer reads it, after the burn-in."""
+    model_jack, _, _ = _replay(physics, theta[None], command, feedback, intra, rate_hz, spool_lag, law)
+    return sensor_lag(model_jack[0], jack_lag, 1.0 / rate_hz)[burn_in:]
+
+
+def _novelty_residuals(coarse_jack, moved_jacks, steps, spool_columns, prior_covariance, spool_residual, jack_flow,
+                       modelled_jack, spool_sigma_m: float):
+    """The spool and jack residuals with the held unknowns fitted too, about the unit's mean and
+    weighed by what the monitor knows of them (their prior covariance), the damages where the fit
+    put them; the jack then moved by the same deviations, its offset and flow-gain change taken out
+    again. The spool residual is already free of the damages' own directions, so a deviation the
+    spool reads as gain loss (the ridge of the feedback wire and the amplifier gain) is not moved
+    along: refitted together, the two would cancel on the spool and leave the jack to a long
+    linear extrapolation. Deviations are fitted as d = L z, L L' the prior covariance, so that an
+    unknown the baseline knows exactly stays where it is."""
+    values, vectors = np.linalg.eigh(0.5 * (prior_covariance + prior_covariance.T))
+    root = vectors * np.sqrt(np.clip(values, 0.0, None))
+    design = spool_columns @ root
+    normal = design.T @ design + spool_sigma_m ** 2 * np.eye(root.shape[1])     # z ~ N(0, I)
+    z = np.linalg.solve(normal, design.T @ spool_residual)
+    base = coarse_jack()
+    jack_columns = np.column_stack([np.zeros(base.size) if m is None else (m - base) / h
+                                    for m, h in zip(moved_jacks, steps)])
+    moved = jack_columns @ (root @ z)
+    travel = modelled_jack - modelled_jack.mean()
+    moved = moved - moved.mean()
+    energy = float(travel @ travel)
+    if energy > 0.0:
+        moved = moved - travel * float(travel @ moved) / energy
+    return spool_residual - design @ z, jack_flow - moved
 
 
 def _since_commissioning(total: np.ndarray, covariance: np.ndarray, cross: np.ndarray, unit: UnitModel):

@@ -174,3 +174,32 @@ def test_the_coarse_sensitivities_and_a_halved_step_move_nothing_the_monitor_can
               f"{np.max(np.abs(coarse[:, 2:] / other[:, 2:] - 1.0)):.4f}")
         assert np.max(moved) < shift, moved
         assert np.max(np.abs(coarse[:, 2:] / other[:, 2:] - 1.0)) < width
+
+
+# a unit within its tolerances (flow gain -1.6, wire +1.0, amplifier gain -1.7, leakage -0.9 and
+# friction -0.5 of their sigmas), whose deviations the fit holds at the table's mean
+WITHIN_TOLERANCE = dict(flow_gain_factor=0.9524, feedback_wire_factor=1.0199, amplifier_gain_factor=0.9835,
+                        leakage_factor=0.7619, friction_factor=0.9509)
+
+
+def test_before_commissioning_a_unit_within_tolerance_is_diagnosed_in_flight(diagnoser):
+    """Against the tolerance table, the held unknowns are fitted within it for the novelty test: the
+    unit's windows are diagnosed, their intervals hold its health, and what the deviations leave
+    unfitted was well above the threshold (the test judges them, it does not ignore the residual);
+    a worn piston seal is still 'unknown'."""
+    unfitted, z, held = [], [], []
+    for traces in flown("active", 5.0, 43, **WITHIN_TOLERANCE):
+        d = diagnoser.diagnose_operational(traces)
+        assert not d.commissioned and d.verdict == "diagnosed", d.reason
+        fit = d.details["fit"]
+        held.append(d.details["held_fitted"])
+        unfitted.append(max(float(np.mean(fit.spool_residual_m ** 2)) / d.spool_noise_m ** 2,
+                            float(np.mean(fit.jack_flow_residual_m ** 2)) / d.jack_noise_m ** 2))
+        z += [f.magnitude_pct / f.sigma_pct for f in (d.clogging, d.gain_loss) if f is not None]
+    assert np.max(np.abs(z)) < 3.0, z
+    assert np.median(unfitted) > diagnoser.novelty_threshold, unfitted
+    assert held == [u > diagnoser.novelty_threshold for u in unfitted]    # judged at the mean where it fits there
+    for traces in flown("active", 2.0, 44, leakage_factor=1000.0, **{k: v for k, v in WITHIN_TOLERANCE.items()
+                                                                     if k != "leakage_factor"}):
+        d = diagnoser.diagnose_operational(traces)
+        assert d.verdict == "unknown" and not d.named and "jack" in d.reason
