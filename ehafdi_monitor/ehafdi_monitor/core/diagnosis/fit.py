@@ -84,6 +84,9 @@ class RefinementConfig:
     horizon_s: float = 0.12              # after the step, the fitted model is compared with the
                                          # whole record this long (the novelty test)
     max_iterations: int = 8
+    # the refit with a reading error weighed in frees the step-instant state, and its steps halve
+    # as they cycle about the current's saturation: it can take three times as many (up to 28 seen)
+    reading_error_iterations: int = 32
     tolerance: float = 1e-5              # damage fraction: stop when a step is below this; the
                                          # estimate is then within 1e-5 pp of the converged one
     sigma_tolerance: float = 0.05        # or when it is below this share of each damage's sigma
@@ -286,12 +289,12 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
     # samples: weighed as white, its variance at zero frequency, (sum h)^2 sigma_r^2, says what it is worth
     low_frequency = float(np.sum(answer)) ** 2
 
-    def gauss_newton(theta, state_free: bool, reading_error: float):
+    def gauss_newton(theta, state_free: bool, reading_error: float, max_iterations: int):
         """The fit from theta; (theta, (J'J)^-1, (theta, model jack, reading) over the horizon,
         iterations, plateau noise)."""
         jacobian = weights = prior_rows = prior_target = replayed = None
         previous, damping, last_delta = math.inf, 1.0, np.zeros(theta.size)
-        for iteration in range(1, config.max_iterations + 1):
+        for iteration in range(1, max_iterations + 1):
             if jacobian is None:
                 n_sim, command, dynamic, plateau = split(float(theta[0]))
                 free = [k for k in range(theta.size) if (state_free or not layout.is_state(k)) and k != lag_k]
@@ -359,7 +362,7 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
                 jacobian = None
             previous = raw
         else:
-            raise RefinementError(f"the fit did not converge in {config.max_iterations} iterations")
+            raise RefinementError(f"the fit did not converge in {max_iterations} iterations")
         if replayed is None:          # converged on the iteration that made the Jacobian
             replayed = (theta, *(a[0] for a in simulate(theta[None], horizon_command, state_free)[:2]))
         return theta, inverse_normal, replayed, iteration, plateau_sigma
@@ -368,7 +371,7 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
     # another value than the record (the residual there well above the spool's noise), again
     # with that reading error weighed in and the state free within what it can move it.
     state_free, reading_error, settled = False, 0.0, True
-    theta, inverse_normal, replayed, iteration, plateau_sigma = gauss_newton(theta, False, 0.0)
+    theta, inverse_normal, replayed, iteration, plateau_sigma = gauss_newton(theta, False, 0.0, config.max_iterations)
     rest = (spool[:n_horizon] - replayed[2])[burn_in:n_pre]
     rest = rest[np.isfinite(rest)]
     # a reading error makes the rest wobble about the model; an offset (a spool sensor's bias)
@@ -379,7 +382,8 @@ def refine(jack_m, spool_m, pre_step_samples: int, *, step_from_m: float, step_m
     if learned > 0.0 or (rest.size and excess > (READING_ERROR_RATIO - 1.0) * plateau_sigma ** 2):
         reading_error = learned if learned > 0.0 else math.sqrt(excess / energy)
         try:
-            theta, inverse_normal, replayed, more, plateau_sigma = gauss_newton(theta, True, reading_error)
+            theta, inverse_normal, replayed, more, plateau_sigma = gauss_newton(theta, True, reading_error,
+                                                                              config.reading_error_iterations)
             state_free, iteration = True, iteration + more
         except RefinementError:
             settled = False   # the first fit stands, the reading error's answer counted in its variance below

@@ -1,6 +1,7 @@
 """A jack record that is not the reading the loop closed on (a monitor channel of its own): the
 replayed jack's random walk, the reading error pooled at commissioning, and the unit then
 diagnosed as a nominal one is; a record that is the loop's reading learns no reading error."""
+import dataclasses
 import math
 
 import numpy as np
@@ -12,7 +13,7 @@ from ehafdi_monitor.core.diagnosis.novelty import Z_OUTSIDE
 from ehafdi_monitor.core.diagnosis.replay import jack_answer_variance
 from ehafdi_monitor.core.diagnosis.unit import UnitModel
 from ehafdi_monitor.core.windows.windowing import features_of_window
-from ehafdi_tools.evaluation.cases import commission_units
+from ehafdi_tools.evaluation.cases import commission_units, diagnoses
 from ehafdi_tools.offline import simulated_windows
 
 PAPER_NOISE = dict(noise_jack_um=10.0, noise_spool_um=1.0)
@@ -112,3 +113,21 @@ def test_before_commissioning_a_separate_channel_does_not_read_the_loop_gain_out
         verdicts.append(d.verdict)
     assert max(abs(v) for v in z) < Z_OUTSIDE and abs(np.mean(z)) < 2.0, z
     assert verdicts.count("diagnosed") >= n - 2, verdicts
+
+
+def test_the_refit_with_a_reading_error_is_given_the_iterations_it_needs(diagnoser):
+    """Two nominal units on a separate jack channel, not commissioned, whose refit with the rest's
+    reading error (the step-instant state free) takes 9 and 22 iterations: they settle and are
+    diagnosed, their intervals holding the truth; held to the first fit's 8, neither settles."""
+    cases = {"clogging_pct": np.array([21.6598, 9.2506]), "gain_loss_pct": np.array([0.676497, 2.05338]),
+             "noise_jack_um": np.full(2, 10.0), "noise_spool_um": np.full(2, 1.0),
+             "seed": np.array([1865953967, 1889301239]), "separate_jack_channel": np.ones(2)}
+    truth = np.column_stack([cases["clogging_pct"], cases["gain_loss_pct"]])
+    short = Diagnoser.from_file(default_model_path())
+    short.refinement = dataclasses.replace(short.refinement, reading_error_iterations=8)
+    for i, _, d, _ in diagnoses(cases, diagnoser):
+        assert d.verdict == "diagnosed" and d.details["fit"].settled, d.reason
+        assert d.iterations > diagnoser.refinement.max_iterations
+        for k, fault in enumerate((d.clogging, d.gain_loss)):
+            assert fault.ci95_low_pct <= truth[i, k] <= fault.ci95_high_pct, (i, k, fault)
+    assert not any(d.details["fit"].settled for _, _, d, _ in diagnoses(cases, short))
