@@ -34,6 +34,7 @@ def spin(make_node, args=None) -> int:
     clean-up always runs to its end, because a process that leaves DDS half torn down can hang at
     exit: once it begins, Ctrl-C is ignored (SIGTERM and the watchdog still end a clean-up that hangs).
     """
+    dump_stacks_on_request()
     rclpy.init(args=args)
     stop_with_parent()
     node = executor = None
@@ -61,6 +62,13 @@ def spin(make_node, args=None) -> int:
         _clean_up(node, executor)
         clean_up_done()
     return code
+
+
+def dump_stacks_on_request() -> None:
+    """SIGUSR1 writes every thread's stack to stderr, the process going on: what a node that does
+    not answer is doing. faulthandler's handler is C, so it answers a main thread stuck in C too."""
+    if hasattr(signal, "SIGUSR1"):
+        faulthandler.register(signal.SIGUSR1, all_threads=True, chain=False)
 
 
 def end_if_clean_up_hangs(timeout_s: float = CLEAN_UP_TIMEOUT_S) -> None:
